@@ -1,0 +1,28 @@
+"""Shared fixtures. ``shared_dir`` points at ../shared when it exists; tests that need it skip."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+SHARED = REPO_ROOT.parent / "shared"
+
+
+def _require(path: Path, what: str) -> Path:
+    if not path.exists():
+        pytest.skip(f"{what} not found at {path}: it lives in ../shared, absent on a fresh clone")
+    return path
+
+
+@pytest.fixture(scope="session")
+def reference_g1_dir() -> Path:
+    """Menagerie's mesh-free G1 MJCF (../shared/reference/unitree_g1), the ground truth."""
+    return _require(SHARED / "reference" / "unitree_g1", "the reference G1 MJCF")
+
+
+@pytest.fixture(scope="session")
+def shared_data_dir() -> Path:
+    """Real motion data (../shared/data): g1_moves CSVs, fk_reference npz, GMT pickles."""
+    return _require(SHARED / "data", "the shared motion data")
