@@ -136,9 +136,12 @@ def _id(model: mujoco.MjModel, objtype: mujoco.mjtObj, name: str, what: str, rob
 
 
 @functools.cache
-def load_robot(name: str = "g1") -> RobotSpec:
-    """Compile ``robots/<name>/`` and resolve every name in its robot.toml. Cached per name."""
-    folder = robots_dir() / name
+def load_robot(name: str = "g1", root: Path | None = None) -> RobotSpec:
+    """Compile ``<root>/<name>/`` and resolve every name in its robot.toml. Cached per name.
+
+    ``root`` defaults to the project's ``robots/`` folder; pass another to bring your own robot.
+    """
+    folder = (root if root is not None else robots_dir()) / name
     meta_path = folder / "robot.toml"
     if not meta_path.is_file():
         raise RobotSpecError(f"no robot '{name}': {meta_path} does not exist")
