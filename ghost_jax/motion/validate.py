@@ -18,8 +18,12 @@ from ghost_jax.motion.clip import MotionClip, MotionFormatError
 
 MIN_FRAMES = 2  # a clip needs at least two frames to define a velocity
 QUAT_NORM_TOL = 1e-2  # |‖q‖ - 1| above this is an error, not a rounding issue
+# GMT pickles store smoothed, non-unit root quaternions (norms 0.947-0.997 measured, smooth
+# after renormalising); their loader accepts this much, with a warning.
+LOOSE_QUAT_NORM_TOL = 0.1
 QUAT_SILENT_TOL = 1e-4  # below this, renormalise silently (6-decimal CSVs, float32 files)
 JOINT_LIMIT_TOL = 1e-3  # rad, slack before a joint counts as out of range
+NO_FPS_HINT = 'pass --fps or add a sidecar (<stem>.json with {"fps": ...}, <stem>.fps or fps.txt)'
 
 FrameLabel = Callable[[int], str]
 
@@ -54,6 +58,63 @@ def check_fps(fps: Any, source: str) -> float:
     return value
 
 
+def resolve_fps(file_fps: Any, fps: float | None, source: str, hint: str = NO_FPS_HINT) -> float:
+    """Explicit ``fps`` wins (warning if the file disagrees), else the file's, else an error."""
+    if fps is not None:
+        fps = check_fps(fps, source)
+        if file_fps is not None and not np.isclose(check_fps(file_fps, source), fps, rtol=1e-9):
+            warnings.warn(
+                f"{source}: using fps={fps:g} instead of the file's {float(file_fps):g}",
+                MotionWarning,
+                stacklevel=3,
+            )
+        return fps
+    if file_fps is None:
+        raise MotionFormatError(f"{source}: no frame rate: {hint}")
+    return check_fps(file_fps, source)
+
+
+def real_array(value: Any, field: str, source: str) -> np.ndarray:
+    """``value`` as a float64 array; integer or float input only (no strings, objects)."""
+    a = np.asarray(value)
+    if not (np.issubdtype(a.dtype, np.integer) or np.issubdtype(a.dtype, np.floating)):
+        raise MotionFormatError(f"{source}: {field} must be real numbers, got dtype {a.dtype}")
+    return a.astype(np.float64)
+
+
+def to_robot_order(
+    joint_pos: Any,
+    names: Sequence[str],
+    spec: SpecLike,
+    source: str,
+    fill: np.ndarray | None = None,
+) -> np.ndarray:
+    """(T, len(names)) columns named ``names`` -> (T, J) in ``spec.joint_names`` order.
+
+    Spec joints absent from ``names`` take ``fill[j]`` (J,) when given, else it is an error;
+    names the spec lacks or duplicated names are always errors.
+    """
+    q = real_array(joint_pos, "joint_pos", source)
+    names = [str(n) for n in names]
+    check_joint_count(q, len(names), source)
+    robot = [str(n) for n in spec.joint_names]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    unknown = [n for n in names if n not in robot]
+    missing = [n for n in robot if n not in names]
+    if dup:
+        raise MotionFormatError(f"{source}: duplicated joint names {dup}")
+    if unknown:
+        raise MotionFormatError(f"{source}: joints {unknown} are not joints of the robot")
+    if missing and fill is None:
+        raise MotionFormatError(f"{source}: joints {missing} are missing")
+    if not missing and names == robot:
+        return q
+    out = np.empty((q.shape[0], len(robot)))
+    for j, n in enumerate(robot):
+        out[:, j] = q[:, names.index(n)] if n in names else fill[j]
+    return out
+
+
 def check_finite(
     field: str,
     array: np.ndarray,
@@ -61,8 +122,12 @@ def check_finite(
     *,
     label: FrameLabel = frame_label,
     column_names: Sequence[str] | None = None,
+    first_column: int = 0,
 ) -> None:
-    """Raise on the first NaN/inf in ``array`` (T, ...): names the frame, field and column."""
+    """Raise on the first NaN/inf in ``array`` (T, ...): names the frame, field and column.
+
+    Columns are numbered from ``first_column`` (1 for CSV files, as their lines are).
+    """
     bad = ~np.isfinite(array)
     if not bad.any():
         return
@@ -70,7 +135,7 @@ def check_finite(
     frame = int(np.argmax(flat.any(axis=1)))
     col = int(np.argmax(flat[frame]))
     n_frames = int(flat.any(axis=1).sum())
-    where = f"column {col}"
+    where = f"column {col + first_column}"
     if column_names is not None and col < len(column_names):
         where += f" ({column_names[col]})"
     raise MotionFormatError(
@@ -92,9 +157,7 @@ def check_joint_count(joint_pos: np.ndarray, num_joints: int, source: str) -> No
     if joint_pos.ndim != 2:
         raise MotionFormatError(f"{source}: joint_pos must be (T, J), got shape {joint_pos.shape}")
     if joint_pos.shape[1] != num_joints:
-        raise MotionFormatError(
-            f"{source}: has {joint_pos.shape[1]} joints, expected {num_joints}"
-        )
+        raise MotionFormatError(f"{source}: has {joint_pos.shape[1]} joints, expected {num_joints}")
 
 
 def check_timestamps(t: np.ndarray, source: str, *, label: FrameLabel = frame_label) -> None:
@@ -135,7 +198,8 @@ def normalize_quats(
             MotionWarning,
             stacklevel=3,
         )
-    return quat / norm[:, None]
+    # rows already unit to rounding are kept bit-exact (so a save/load round trip is lossless)
+    return np.where(dev[:, None] > 4 * np.finfo(np.float64).eps, quat / norm[:, None], quat)
 
 
 def checked_clip(
@@ -150,6 +214,7 @@ def checked_clip(
     text: str = "",
     label: FrameLabel = frame_label,
     joint_names: Sequence[str] | None = None,
+    quat_tol: float = QUAT_NORM_TOL,
 ) -> MotionClip:
     """Validate raw arrays and build a float64 :class:`MotionClip`; every loader ends here.
 
@@ -157,6 +222,7 @@ def checked_clip(
       root_pos: (T, 3) m. root_quat: (T, 4) **wxyz**. joint_pos: (T, J) rad, robot order.
       num_joints: J the robot expects. label: frame index -> text for messages.
       joint_names: (J,) for naming the column of a NaN joint.
+      quat_tol: largest |‖q‖ - 1| repaired (with a warning) rather than refused.
     """
     fps = check_fps(fps, source)
     arrays = {}
@@ -182,7 +248,7 @@ def checked_clip(
     check_finite("root_pos", arrays["root_pos"], source, label=label, column_names="xyz")
     check_finite("root_quat", arrays["root_quat"], source, label=label, column_names="wxyz")
     check_finite("joint_pos", arrays["joint_pos"], source, label=label, column_names=joint_names)
-    quat = normalize_quats(arrays["root_quat"], source, label=label)
+    quat = normalize_quats(arrays["root_quat"], source, label=label, tol=quat_tol)
     return MotionClip(
         name=name,
         source=source,
