@@ -1,0 +1,147 @@
+"""Tracking-task configuration: static ``TrackingConfig`` apart from traced ``TrackingParams``.
+
+``TrackingConfig`` fixes shapes and control flow (a change recompiles). ``TrackingParams`` is a
+pytree of floats read inside jit, so a sweep over reward scales or randomisation ranges is a
+``vmap`` over params with one compiled program. Defaults follow BeyondMimic (see README).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+
+@dataclasses.dataclass(frozen=True)
+class TrackingConfig:
+    """Static settings of the G1 tracking task.
+
+    Attributes:
+      control_dt: policy period, s (50 Hz). Must be a multiple of the model's timestep.
+      episode_seconds: time-out, s.
+      future_steps: reference frames the actor sees, in control steps ahead (1 = next step).
+      history: stacked proprioceptive frames in the actor observation (1 = current only).
+      actor_anchor_pos: give the actor the reference anchor position (needs state estimation).
+      domain_randomization: sample friction, masses, CoM and gains per episode; push the robot.
+      refresh_kinematics: recompute body poses/velocities after the physics substeps so that
+        observations and rewards see the current state (else they lag one substep).
+    """
+
+    control_dt: float = 0.02
+    episode_seconds: float = 10.0
+    future_steps: tuple[int, ...] = (1, 2, 5)
+    history: int = 1
+    actor_anchor_pos: bool = True
+    domain_randomization: bool = True
+    refresh_kinematics: bool = True
+
+    @property
+    def episode_steps(self) -> int:
+        return int(round(self.episode_seconds / self.control_dt))
+
+
+@struct.dataclass
+class RewardParams:
+    """Each tracking term is ``weight * exp(-err / sigma**2)``; penalties are ``weight * cost``."""
+
+    anchor_pos_sigma: float = 0.3
+    anchor_pos_weight: float = 0.5
+    anchor_ori_sigma: float = 0.4
+    anchor_ori_weight: float = 0.5
+    body_pos_sigma: float = 0.3
+    body_pos_weight: float = 1.0
+    body_ori_sigma: float = 0.4
+    body_ori_weight: float = 1.0
+    body_lin_vel_sigma: float = 1.0
+    body_lin_vel_weight: float = 1.0
+    body_ang_vel_sigma: float = 3.14
+    body_ang_vel_weight: float = 1.0
+    joint_pos_sigma: float = 0.5
+    joint_pos_weight: float = 0.5
+    action_rate_weight: float = -0.1
+    joint_limit_weight: float = -10.0
+    joint_limit_soft_fraction: float = 0.9
+    undesired_contact_weight: float = -0.1
+
+
+@struct.dataclass
+class TerminationParams:
+    """Thresholds; an episode terminates when any is exceeded (or the physics state is NaN)."""
+
+    anchor_height: float = 0.25  # m, |z_ref - z| of the anchor body
+    anchor_gravity_z: float = 0.8  # |g_ref,z - g_z| of gravity in the anchor frame
+    end_effector_height: float = 0.25  # m, any end effector's |z_ref - z|
+
+
+@struct.dataclass
+class RandomizationParams:
+    """Uniform ranges (lo, hi); used only where ``TrackingConfig.domain_randomization``."""
+
+    friction: tuple[float, float] = (0.3, 1.6)  # foot-floor sliding friction
+    mass_scale: tuple[float, float] = (0.9, 1.1)  # every link, inertia scaled alike
+    torso_com_offset: tuple[float, float, float] = (0.025, 0.05, 0.05)  # ±, m (x, y, z)
+    kp_scale: tuple[float, float] = (0.9, 1.1)
+    kd_scale: tuple[float, float] = (0.9, 1.1)
+    push_interval: tuple[float, float] = (1.0, 3.0)  # s between pushes
+    push_lin_vel: tuple[float, float, float] = (0.5, 0.5, 0.2)  # ± root velocity kick, m/s
+    push_ang_vel: tuple[float, float, float] = (0.52, 0.52, 0.78)  # ± rad/s
+
+
+@struct.dataclass
+class ResetParams:
+    """Reference state initialisation noise (uniform ±) and the start distribution."""
+
+    root_pos: tuple[float, float, float] = (0.05, 0.05, 0.01)
+    root_rot: float = 0.1  # rad about a random axis
+    root_lin_vel: float = 0.2
+    root_ang_vel: float = 0.2
+    joint_pos: float = 0.1
+
+
+@struct.dataclass
+class TrackingParams:
+    """All traced parameters of the task (a pytree: vmap over it to sweep).
+
+    ``start_clip_probs`` (C,) and ``start_bin_probs`` (C, K) are the start-state distribution:
+    a reset draws a clip, then one of K equal time bins of it, then a uniform time inside. The
+    teacher's adaptive sampler rewrites them between iterations; ``uniform_start`` builds them.
+    ``obs_noise`` maps actor observation term names to a uniform noise half-width.
+    """
+
+    start_clip_probs: jax.Array
+    start_bin_probs: jax.Array
+    reward: RewardParams = RewardParams()
+    termination: TerminationParams = TerminationParams()
+    randomization: RandomizationParams = RandomizationParams()
+    reset: ResetParams = ResetParams()
+    obs_noise: dict = struct.field(
+        default_factory=lambda: {
+            "gravity": 0.05,
+            "ang_vel": 0.2,
+            "joint_pos": 0.01,
+            "joint_vel": 0.5,
+            "ref_anchor_pos": 0.25,
+            "ref_anchor_ori": 0.05,
+        }
+    )
+
+
+def default_params(num_clips: int, num_bins: int = 1) -> TrackingParams:
+    """BeyondMimic-style defaults with a uniform start distribution."""
+    return TrackingParams(
+        start_clip_probs=jnp.full((num_clips,), 1.0 / num_clips),
+        start_bin_probs=jnp.full((num_clips, num_bins), 1.0 / num_bins),
+    )
+
+
+def eval_params(params: TrackingParams) -> TrackingParams:
+    """The same task without observation noise or reset noise (for evaluation)."""
+    return params.replace(
+        obs_noise={k: 0.0 for k in params.obs_noise},
+        reset=ResetParams(
+            root_pos=(0.0, 0.0, 0.0), root_rot=0.0, root_lin_vel=0.0, root_ang_vel=0.0,
+            joint_pos=0.0,
+        ),
+    )

@@ -1,0 +1,364 @@
+"""The G1 motion-tracking environment: pure ``reset`` / ``step`` over typed pytrees.
+
+``TrackingEnv`` is itself a pytree (MJX model and motion library as leaves, configuration
+static), so a compiled training program takes it as an argument instead of baking megabytes of
+motion data into the executable. One env is one robot: ``jax.vmap`` over keys and states gives
+thousands. ``step`` auto-resets finished episodes and keeps time-outs (``truncation``) apart
+from failures (``termination``); ``final_critic_obs`` is the critic observation *before* the
+reset, so a learner can bootstrap on time-outs.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+from mujoco import mjx
+
+from ghost_jax import math as gmath
+from ghost_jax.envs import observations as O
+from ghost_jax.envs.config import TrackingConfig, TrackingParams
+from ghost_jax.envs.obs_spec import ObsSpec
+from ghost_jax.envs.physics import (
+    DomainSample,
+    PhysicsIds,
+    contact_summary,
+    identity_domain,
+    physics_ids,
+    physics_step,
+    randomized_model,
+    refresh_kinematics,
+    robot_kinematics,
+    sample_domain,
+)
+from ghost_jax.envs.rewards import (
+    PENALTY_TERMS,
+    TRACKING_TERMS,
+    penalty_terms,
+    relative_reference,
+    tracking_errors,
+    tracking_reward_terms,
+)
+from ghost_jax.eval.metrics import STEP_METRICS, step_metrics
+from ghost_jax.motion.library import MotionLibrary, frame_at
+from ghost_jax.robots.spec import RobotSpec
+
+
+@struct.dataclass
+class Observation:
+    actor: jax.Array  # (A,) see TrackingEnv.actor_spec
+    critic: jax.Array  # (C,) see TrackingEnv.critic_spec
+
+
+@struct.dataclass
+class TrackingInfo:
+    """Per-env task state. time: reference time of the current state, s."""
+
+    key: jax.Array
+    clip: jax.Array  # () int32
+    time: jax.Array  # () float32
+    step: jax.Array  # () int32, control steps since reset
+    last_action: jax.Array  # (J,)
+    history: jax.Array  # (H, P) proprio frames, newest first
+    domain: DomainSample
+    next_push: jax.Array  # () s until the next push
+
+
+@struct.dataclass
+class EnvState:
+    """One env after a step. ``done = termination | truncation`` (booleans as float32 0/1)."""
+
+    data: mjx.Data
+    obs: Observation
+    reward: jax.Array
+    termination: jax.Array
+    truncation: jax.Array
+    done: jax.Array
+    final_critic_obs: jax.Array  # (C,) before auto-reset; equals obs.critic unless done
+    info: TrackingInfo
+    metrics: dict[str, jax.Array]
+    episode_return: jax.Array  # running sum of the current episode
+    episode_length: jax.Array
+
+
+@struct.dataclass
+class TrackingEnv:
+    """G1 tracking task. Build with ``make_tracking_env``; see module docstring."""
+
+    model: mjx.Model
+    base_data: mjx.Data
+    lib: MotionLibrary
+    default_joint_pos: jax.Array  # (J,) q0
+    action_scale: jax.Array  # (J,) s in q* = q0 + s·a
+    joint_range: jax.Array  # (J, 2)
+    cfg: TrackingConfig = struct.field(pytree_node=False)
+    ids: PhysicsIds = struct.field(pytree_node=False)
+    actor_spec: ObsSpec = struct.field(pytree_node=False)
+    critic_spec: ObsSpec = struct.field(pytree_node=False)
+    substeps: int = struct.field(pytree_node=False)
+    body_weight: float = struct.field(pytree_node=False)  # N
+
+    @property
+    def action_size(self) -> int:
+        return int(self.default_joint_pos.shape[0])
+
+    @property
+    def num_joints(self) -> int:
+        return self.action_size
+
+    # ----------------------------------------------------------------- reset
+    def sample_start(self, key: jax.Array, params: TrackingParams) -> tuple[jax.Array, jax.Array]:
+        """(clip, time) from the start distribution in ``params`` (clip, then bin, then time)."""
+        k_clip, k_bin, k_time = jax.random.split(key, 3)
+        clip = jax.random.choice(k_clip, self.lib.num_clips, p=params.start_clip_probs)
+        num_bins = params.start_bin_probs.shape[-1]
+        b = jax.random.choice(k_bin, num_bins, p=params.start_bin_probs[clip])
+        u = jax.random.uniform(k_time)
+        # The last reachable start leaves at least one step of motion.
+        span = jnp.maximum(self.lib.clip_duration(clip) - self.cfg.control_dt, 0.0)
+        return clip.astype(jnp.int32), (b + u) / num_bins * span
+
+    def reset(self, key: jax.Array, params: TrackingParams) -> EnvState:
+        """A new episode from a sampled reference state (with reset noise and DR)."""
+        k_start, k_rest = jax.random.split(key)
+        clip, t = self.sample_start(k_start, params)
+        return self.reset_at(k_rest, params, clip, t)
+
+    def reset_at(
+        self, key: jax.Array, params: TrackingParams, clip: jax.Array, t: jax.Array
+    ) -> EnvState:
+        """A new episode at reference ``clip``, time ``t`` seconds."""
+        k_noise, k_domain, k_push, k_obs, k_info = jax.random.split(key, 5)
+        ref = frame_at(self.lib, clip, t)
+        p = params.reset
+        kn = jax.random.split(k_noise, 6)
+
+        def sym(k: jax.Array, half: jax.Array | float, shape: tuple) -> jax.Array:
+            return jnp.asarray(half) * jax.random.uniform(k, shape, minval=-1.0, maxval=1.0)
+
+        axis = gmath.normalize(jax.random.normal(kn[1], (3,)))
+        angle = sym(kn[2], p.root_rot, ())
+        dq = jnp.concatenate([jnp.cos(angle / 2)[None], jnp.sin(angle / 2) * axis])
+        root_quat = gmath.normalize(gmath.quat_mul(dq, ref.root_quat))
+        joint_pos = jnp.clip(
+            ref.joint_pos + sym(kn[3], p.joint_pos, (self.num_joints,)),
+            self.joint_range[:, 0], self.joint_range[:, 1],
+        )
+        qpos = jnp.concatenate([ref.root_pos + sym(kn[0], jnp.asarray(p.root_pos), (3,)),
+                                root_quat, joint_pos])
+        ang_local = gmath.inv_rotate(ref.root_ang_vel, root_quat)
+        qvel = jnp.concatenate([
+            ref.root_lin_vel + sym(kn[4], p.root_lin_vel, (3,)),
+            ang_local + sym(kn[5], p.root_ang_vel, (3,)),
+            ref.joint_vel,
+        ])
+        if self.cfg.domain_randomization:
+            domain = sample_domain(k_domain, self.model, self.num_joints, params.randomization)
+        else:
+            domain = identity_domain(self.model, self.num_joints, self.ids.nominal_friction)
+        model = self._model(domain)
+        data = self.base_data.replace(qpos=qpos, qvel=qvel, ctrl=joint_pos)
+        data = refresh_kinematics(model, data)
+        robot = robot_kinematics(self.ids, data)
+        proprio = O.flatten_proprio(
+            O.proprio_terms(robot, self.default_joint_pos, jnp.zeros(self.num_joints))
+        )
+        info = TrackingInfo(
+            key=k_info,
+            clip=clip,
+            time=jnp.float32(t),
+            step=jnp.int32(0),
+            last_action=jnp.zeros(self.num_joints),
+            history=jnp.tile(proprio, (self.cfg.history, 1)),
+            domain=domain,
+            next_push=self._push_interval(k_push, params),
+        )
+        obs, history = self._observe(k_obs, params, data, info)
+        info = info.replace(history=history)
+        zero = jnp.float32(0.0)
+        return EnvState(
+            data=data, obs=obs, reward=zero, termination=zero, truncation=zero, done=zero,
+            final_critic_obs=obs.critic, info=info, metrics=self._zero_metrics(),
+            episode_return=zero, episode_length=zero,
+        )
+
+    # ------------------------------------------------------------------ step
+    def step(self, state: EnvState, action: jax.Array, params: TrackingParams) -> EnvState:
+        """Apply ``action`` (J,) for one control period; auto-reset if the episode ended."""
+        info = state.info
+        key, k_push, k_obs, k_reset = jax.random.split(info.key, 4)
+        model = self._model(info.domain)
+        data, next_push = self._maybe_push(k_push, params, state.data, info.next_push)
+        ctrl = self.default_joint_pos + self.action_scale * action
+        data = physics_step(model, data, ctrl, self.substeps)
+        if self.cfg.refresh_kinematics:
+            data = refresh_kinematics(model, data)
+        is_nan = ~(jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel)))
+        data = jax.tree.map(lambda x: jnp.where(is_nan, jnp.zeros_like(x), x), data)
+
+        t = info.time + self.cfg.control_dt
+        info = info.replace(key=key, time=t, step=info.step + 1, next_push=next_push)
+        ref = frame_at(self.lib, info.clip, t)
+        robot = robot_kinematics(self.ids, data)
+        anchor = self.ids.anchor_index
+        rel = relative_reference(robot, ref, anchor)
+        errors = tracking_errors(robot, ref, rel, anchor)
+        _, undesired = contact_summary(self.ids, data)
+        terms = tracking_reward_terms(errors, params.reward)
+        terms.update(
+            penalty_terms(action, info.last_action, robot.joint_pos, self.joint_range,
+                          undesired, params.reward)
+        )
+        reward = jnp.where(is_nan, 0.0, sum(terms.values()))
+
+        term = params.termination
+        g_robot = gmath.gravity_in_frame(robot.body_quat[anchor])[2]
+        g_ref = gmath.gravity_in_frame(ref.body_quat[anchor])[2]
+        ee = self.ids.end_effector_index
+        fail_anchor_z = jnp.abs(ref.body_pos[anchor, 2] - robot.body_pos[anchor, 2]) > (
+            term.anchor_height)
+        fail_anchor_ori = jnp.abs(g_ref - g_robot) > term.anchor_gravity_z
+        fail_ee = jnp.any(jnp.abs(ref.body_pos[ee, 2] - robot.body_pos[ee, 2]) >
+                          term.end_effector_height)
+        terminated = fail_anchor_z | fail_anchor_ori | fail_ee | is_nan
+        clip_over = t >= self.lib.clip_duration(info.clip) - 1e-6
+        truncated = ((info.step >= self.cfg.episode_steps) | clip_over) & ~terminated
+        done = terminated | truncated
+
+        info = info.replace(last_action=action)
+        obs, history = self._observe(k_obs, params, data, info)
+        info = info.replace(history=history)
+        metrics = {f"reward/{k}": v for k, v in terms.items()}
+        metrics.update(step_metrics(robot, ref, anchor))
+        causes = (fail_anchor_z, fail_anchor_ori, fail_ee, is_nan)
+        metrics.update({n: c.astype(jnp.float32) for n, c in zip(TERMINATION_METRICS, causes,
+                                                                 strict=True)})
+        metrics["clip_finished"] = clip_over.astype(jnp.float32)
+        f32 = jnp.float32
+        stepped = EnvState(
+            data=data, obs=obs, reward=reward, termination=terminated.astype(f32),
+            truncation=truncated.astype(f32), done=done.astype(f32),
+            final_critic_obs=obs.critic, info=info, metrics=metrics,
+            episode_return=state.episode_return + reward,
+            episode_length=state.episode_length + 1.0,
+        )
+        fresh = self.reset(k_reset, params)
+        return self._auto_reset(stepped, fresh)
+
+    # --------------------------------------------------------------- helpers
+    def _auto_reset(self, stepped: EnvState, fresh: EnvState) -> EnvState:
+        """Where done: continue from ``fresh`` but keep this step's outputs for the learner."""
+        done = stepped.done > 0
+
+        def pick(a: jax.Array, b: jax.Array) -> jax.Array:
+            return jnp.where(done, b, a)
+
+        return stepped.replace(
+            data=jax.tree.map(pick, stepped.data, fresh.data),
+            obs=jax.tree.map(pick, stepped.obs, fresh.obs),
+            info=jax.tree.map(pick, stepped.info, fresh.info),
+            episode_return=jnp.where(done, 0.0, stepped.episode_return),
+            episode_length=jnp.where(done, 0.0, stepped.episode_length),
+            metrics={
+                **stepped.metrics,
+                "episode/return": stepped.episode_return,
+                "episode/length": stepped.episode_length,
+            },
+        )
+
+    def _model(self, domain: DomainSample) -> mjx.Model:
+        if not self.cfg.domain_randomization:
+            return self.model
+        return randomized_model(self.model, self.ids, domain)
+
+    def _push_interval(self, key: jax.Array, params: TrackingParams) -> jax.Array:
+        lo, hi = params.randomization.push_interval
+        return jax.random.uniform(key, (), minval=lo, maxval=hi)
+
+    def _maybe_push(
+        self, key: jax.Array, params: TrackingParams, data: mjx.Data, next_push: jax.Array
+    ) -> tuple[mjx.Data, jax.Array]:
+        """Kick the root velocity when the push timer runs out (only with DR on)."""
+        if not self.cfg.domain_randomization:
+            return data, next_push
+        k_kick, k_next = jax.random.split(key)
+        p = params.randomization
+        half = jnp.concatenate([jnp.asarray(p.push_lin_vel), jnp.asarray(p.push_ang_vel)])
+        kick = half * jax.random.uniform(k_kick, (6,), minval=-1.0, maxval=1.0)
+        due = next_push <= 0.0
+        qvel = data.qvel.at[:6].add(jnp.where(due, kick, 0.0))
+        next_push = jnp.where(due, self._push_interval(k_next, params), next_push)
+        return data.replace(qvel=qvel), next_push - self.cfg.control_dt
+
+    def _observe(
+        self, key: jax.Array, params: TrackingParams, data: mjx.Data, info: TrackingInfo
+    ) -> tuple[Observation, jax.Array]:
+        robot = robot_kinematics(self.ids, data)
+        anchor = self.ids.anchor_index
+        offsets = jnp.asarray(self.cfg.future_steps, jnp.float32) * self.cfg.control_dt
+        future = frame_at(self.lib, info.clip, info.time + offsets)
+        ref_now = frame_at(self.lib, info.clip, info.time)
+        proprio = O.proprio_terms(robot, self.default_joint_pos, info.last_action)
+        reference = O.reference_terms(robot, future, anchor, with_anchor_pos=True)
+        noisy = O.add_noise(key, {**proprio, **reference}, params.obs_noise)
+        history = O.push_history(info.history, O.flatten_proprio(noisy))
+        actor_parts = dict(noisy)
+        if self.cfg.history > 1:
+            actor_parts.update(O.history_terms(history, self.num_joints))
+        foot_force, _ = contact_summary(self.ids, data)
+        rel = relative_reference(robot, ref_now, anchor)
+        critic_parts = {**proprio, **reference}
+        critic_parts.update(
+            O.privileged_terms(robot, rel, anchor, foot_force, self.body_weight, info.domain)
+        )
+        actor = self.actor_spec.concat(actor_parts)
+        critic = self.critic_spec.concat(critic_parts)
+        return Observation(actor=actor, critic=critic), history
+
+    def _zero_metrics(self) -> dict[str, jax.Array]:
+        """Every per-step metric at 0 (a reset state has the same pytree as a stepped one)."""
+        names = [f"reward/{n}" for n in (*TRACKING_TERMS, *PENALTY_TERMS)]
+        names += [*STEP_METRICS, *TERMINATION_METRICS, "clip_finished"]
+        names += ["episode/return", "episode/length"]
+        return {n: jnp.float32(0.0) for n in names}
+
+
+TERMINATION_METRICS = (
+    "termination/anchor_height",
+    "termination/anchor_orientation",
+    "termination/end_effector_height",
+    "termination/nan",
+)
+
+
+def make_tracking_env(
+    spec: RobotSpec, lib: MotionLibrary, cfg: TrackingConfig = TrackingConfig()
+) -> TrackingEnv:
+    """Build the env for ``spec``'s robot tracking the clips of ``lib``."""
+    mj_model = spec.mj_model()
+    substeps = int(round(cfg.control_dt / mj_model.opt.timestep))
+    if not np.isclose(substeps * mj_model.opt.timestep, cfg.control_dt):
+        raise ValueError(
+            f"control_dt {cfg.control_dt} is not a multiple of the timestep {mj_model.opt.timestep}"
+        )
+    model = mjx.put_model(mj_model)
+    ids = physics_ids(spec, mj_model)
+    nbody = mj_model.nbody
+    return TrackingEnv(
+        model=model,
+        base_data=mjx.make_data(model),
+        lib=lib,
+        default_joint_pos=jnp.asarray(spec.default_joint_pos, jnp.float32),
+        action_scale=jnp.asarray(spec.action_scale, jnp.float32),
+        joint_range=jnp.asarray(spec.joint_range, jnp.float32),
+        cfg=cfg,
+        ids=ids,
+        actor_spec=O.actor_spec(cfg, spec.num_joints),
+        critic_spec=O.critic_spec(cfg, spec.num_joints, len(spec.tracked_bodies), nbody),
+        substeps=substeps,
+        body_weight=float(spec.total_mass * 9.81),
+    )
+
+
+__all__ = ["EnvState", "Observation", "TrackingEnv", "TrackingInfo", "make_tracking_env"]
