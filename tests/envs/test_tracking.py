@@ -1,0 +1,121 @@
+"""The MJX tracking env on the built-in motions: rollout, terminations, time-outs, recompiles.
+
+One batch size (4 envs) and one pair of jitted functions serve every test in this file, so the
+MJX step compiles once (it takes about two minutes on a 2-core CPU).
+"""
+
+from __future__ import annotations
+
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from ghost_jax.envs.config import TrackingConfig, default_params
+from ghost_jax.envs.tracking import make_tracking_env
+from ghost_jax.motion.builtin import builtin_clips
+from ghost_jax.motion.library import build_library
+from ghost_jax.robots import load_robot
+
+N = 4
+
+
+@pytest.fixture(scope="module")
+def setup():
+    spec = load_robot("g1")
+    lib = build_library(builtin_clips(spec), spec)
+    env = make_tracking_env(spec, lib, TrackingConfig())
+    params = default_params(lib.num_clips)
+
+    @jax.jit
+    @chex.assert_max_traces(n=1)
+    def reset(env, keys, params):
+        return jax.vmap(env.reset, in_axes=(0, None))(keys, params)
+
+    @jax.jit
+    @chex.assert_max_traces(n=1)
+    def step(env, state, actions, params):
+        return jax.vmap(env.step, in_axes=(0, 0, None))(state, actions, params)
+
+    @jax.jit
+    @chex.assert_max_traces(n=1)
+    def reset_at(env, keys, params, clips, times):
+        return jax.vmap(env.reset_at, in_axes=(0, None, 0, 0))(keys, params, clips, times)
+
+    return spec, lib, env, params, reset, step, reset_at
+
+
+def _finite(tree) -> bool:
+    leaves = [x for x in jax.tree.leaves(tree) if jnp.issubdtype(x.dtype, jnp.floating)]
+    return all(bool(jnp.all(jnp.isfinite(x))) for x in leaves)
+
+
+def test_rollout_100_steps_is_finite_and_rewards_in_range(setup):
+    _, _, env, params, reset, step, _ = setup
+    state = reset(env, jax.random.split(jax.random.PRNGKey(0), N), params)
+    assert state.obs.actor.shape == (N, env.actor_spec.size)
+    assert state.obs.critic.shape == (N, env.critic_spec.size)
+    key = jax.random.PRNGKey(1)
+    rewards, dones = [], []
+    for _ in range(100):
+        key, k = jax.random.split(key)
+        action = 0.3 * jax.random.uniform(k, (N, env.action_size), minval=-1, maxval=1)
+        state = step(env, state, action, params)
+        rewards.append(np.asarray(state.reward))
+        dones.append(np.asarray(state.done))
+    assert _finite(state)
+    rewards = np.stack(rewards)
+    # Tracking terms lie in [0, Σ weights] = [0, 5.5]; penalties only subtract.
+    assert rewards.max() <= 5.5 + 1e-4
+    assert rewards.mean() > 1.0  # small random actions around the reference track it roughly
+    assert np.all(np.isin(np.stack(dones), [0.0, 1.0]))
+
+
+def test_pushed_over_terminates_and_resets(setup):
+    _, _, env, params, reset, step, _ = setup
+    state = reset(env, jax.random.split(jax.random.PRNGKey(2), N), params)
+    # Tip the robot onto its side and drop it: anchor orientation and height terminate.
+    side = jnp.array([np.cos(np.pi / 4), np.sin(np.pi / 4), 0.0, 0.0])
+    qpos = state.data.qpos.at[:, 3:7].set(side).at[:, 2].set(0.3)
+    state = state.replace(data=state.data.replace(qpos=qpos))
+    out = step(env, state, jnp.zeros((N, env.action_size)), params)
+    np.testing.assert_array_equal(np.asarray(out.termination), 1.0)
+    np.testing.assert_array_equal(np.asarray(out.truncation), 0.0)
+    assert float(out.metrics["termination/anchor_orientation"].min()) == 1.0
+    assert float(out.metrics["termination/anchor_height"].min()) == 1.0
+    np.testing.assert_array_equal(np.asarray(out.info.step), 0)  # auto-reset happened
+    assert _finite(out)
+
+
+def test_nan_physics_is_reset_and_counted(setup):
+    _, _, env, params, reset, step, _ = setup
+    state = reset(env, jax.random.split(jax.random.PRNGKey(3), N), params)
+    qvel = state.data.qvel.at[0, 7].set(jnp.nan)
+    out = step(env, state.replace(data=state.data.replace(qvel=qvel)),
+               jnp.zeros((N, env.action_size)), params)
+    assert float(out.metrics["termination/nan"][0]) == 1.0
+    assert float(out.metrics["termination/nan"][1:].sum()) == 0.0
+    assert float(out.termination[0]) == 1.0
+    assert _finite(out)  # the NaN env continues from a fresh reset
+
+
+def test_clip_end_is_a_time_out_with_bootstrap_obs(setup):
+    _, lib, env, params, _, step, reset_at = setup
+    clips = jnp.arange(N, dtype=jnp.int32)
+    times = lib.clip_duration(clips) - env.cfg.control_dt
+    state = reset_at(env, jax.random.split(jax.random.PRNGKey(4), N), params, clips, times)
+    out = step(env, state, jnp.zeros((N, env.action_size)), params)
+    np.testing.assert_array_equal(np.asarray(out.truncation), 1.0)
+    np.testing.assert_array_equal(np.asarray(out.termination), 0.0)
+    # final_critic_obs is the pre-reset observation; obs.critic is the fresh episode's.
+    assert not np.allclose(np.asarray(out.final_critic_obs), np.asarray(out.obs.critic))
+    assert float(out.metrics["episode/length"].min()) == 1.0
+
+
+def test_compiled_once(setup):
+    _, _, env, params, reset, step, _ = setup
+    # A second call with new values (same shapes) must not retrace: assert_max_traces(n=1).
+    state = reset(env, jax.random.split(jax.random.PRNGKey(5), N), params)
+    p2 = params.replace(reward=params.reward.replace(body_pos_sigma=0.5))
+    step(env, state, jnp.ones((N, env.action_size)) * 0.1, p2)
