@@ -8,14 +8,20 @@ fields batched). Sensing (``RobotKinematics``) reads the same fields from ``mjx.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import io
 
 import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
 from flax import struct
-from mujoco import mjx
+
+# mujoco.mjx prints "Failed to import warp" to stdout when the optional Warp backend is absent;
+# keep stdout clean for JSON output (we use the JAX backend).
+with contextlib.redirect_stdout(io.StringIO()):
+    from mujoco import mjx
 
 from ghost_jax.envs.config import RandomizationParams
 from ghost_jax.robots.spec import RobotSpec

@@ -14,7 +14,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from flax import struct
-from mujoco import mjx
 
 from ghost_jax import math as gmath
 from ghost_jax.envs import observations as O
@@ -22,6 +21,7 @@ from ghost_jax.envs.config import TrackingConfig, TrackingParams
 from ghost_jax.envs.obs_spec import ObsSpec
 from ghost_jax.envs.physics import (
     DomainSample,
+    mjx,
     PhysicsIds,
     contact_summary,
     identity_domain,

@@ -1,0 +1,69 @@
+"""The ``ghost-jax`` console script: one tyro CLI over the project's subcommands.
+
+Bad input (a malformed motion file, a wrong joint count, an unsafe pickle, a bad config) ends
+with a one-line ``error: ...`` on stderr and exit code 2; nothing is written in that case.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from collections.abc import Sequence
+from typing import Annotated
+
+import tyro
+
+from ghost_jax.cli import motion
+from ghost_jax.motion.clip import MotionFormatError
+from ghost_jax.robots.spec import RobotSpecError
+
+
+@dataclasses.dataclass(frozen=True)
+class Motion:
+    """Inspect, convert and generate motion clips."""
+
+    cmd: Annotated[motion.MotionCommand, tyro.conf.arg(name="")]
+
+
+SUBCOMMANDS = {"motion": Motion}
+# Benchmarks live in experiments/ (not in the package); their own parsers take the arguments.
+BENCHMARKS = {"env": "experiments.bench_env"}
+
+USER_ERRORS = (MotionFormatError, RobotSpecError, FileNotFoundError, ValueError, KeyError)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point; returns the process exit code."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["bench"]:
+        return _bench(argv[1:])
+    cmd = tyro.extras.subcommand_cli_from_dict(
+        SUBCOMMANDS, args=argv, prog="ghost-jax", config=(tyro.conf.OmitSubcommandPrefixes,)
+    )
+    try:
+        if isinstance(cmd, Motion):
+            return motion.run(cmd.cmd)
+        raise AssertionError(f"unhandled command {cmd!r}")
+    except USER_ERRORS as err:
+        text = str(err).strip()
+        print(f"error: {text.splitlines()[0] if text else type(err).__name__}", file=sys.stderr)
+        return 2
+
+
+def _bench(argv: list[str]) -> int:
+    """``ghost-jax bench NAME [ARGS...]``: run ``experiments/bench_NAME.py`` with ARGS."""
+    import importlib
+
+    if not argv or argv[0] not in BENCHMARKS:
+        print(f"usage: ghost-jax bench {{{','.join(BENCHMARKS)}}} [ARGS...]", file=sys.stderr)
+        return 2
+    try:
+        module = importlib.import_module(BENCHMARKS[argv[0]])
+    except ModuleNotFoundError as err:
+        print(f"error: {err}: run from a source checkout (pip install -e .)", file=sys.stderr)
+        return 2
+    return int(module.main(argv[1:]) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
