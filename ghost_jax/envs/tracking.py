@@ -21,10 +21,10 @@ from ghost_jax.envs.config import TrackingConfig, TrackingParams
 from ghost_jax.envs.obs_spec import ObsSpec
 from ghost_jax.envs.physics import (
     DomainSample,
-    mjx,
     PhysicsIds,
     contact_summary,
     identity_domain,
+    mjx,
     physics_ids,
     physics_step,
     randomized_model,
@@ -80,6 +80,8 @@ class EnvState:
     metrics: dict[str, jax.Array]
     episode_return: jax.Array  # running sum of the current episode
     episode_length: jax.Array
+    step_clip: jax.Array  # () int32 clip of the step just taken (before any auto-reset)
+    step_time: jax.Array  # () reference time of the step just taken, s
 
 
 @struct.dataclass
@@ -115,9 +117,18 @@ class TrackingEnv:
         num_bins = params.start_bin_probs.shape[-1]
         b = jax.random.choice(k_bin, num_bins, p=params.start_bin_probs[clip])
         u = jax.random.uniform(k_time)
-        # The last reachable start leaves at least one step of motion.
-        span = jnp.maximum(self.lib.clip_duration(clip) - self.cfg.control_dt, 0.0)
-        return clip.astype(jnp.int32), (b + u) / num_bins * span
+        # Bin b covers frames [b·L/K, (b+1)·L/K) of a clip of L frames (see start_bin); the
+        # last reachable start leaves at least one control step of motion.
+        length = self.lib.clip_length[clip].astype(jnp.float32)
+        t = (b + u) / num_bins * length / self.lib.fps
+        latest = jnp.maximum(self.lib.clip_duration(clip) - self.cfg.control_dt, 0.0)
+        return clip.astype(jnp.int32), jnp.minimum(t, latest)
+
+    def start_bin(self, clip: jax.Array, t: jax.Array, num_bins: int) -> jax.Array:
+        """The start bin (of ``num_bins``) that holds reference time ``t`` of ``clip``."""
+        length = self.lib.clip_length[clip].astype(jnp.float32)
+        b = jnp.floor(t * self.lib.fps * num_bins / length).astype(jnp.int32)
+        return jnp.clip(b, 0, num_bins - 1)
 
     def reset(self, key: jax.Array, params: TrackingParams) -> EnvState:
         """A new episode from a sampled reference state (with reset noise and DR)."""
@@ -180,7 +191,7 @@ class TrackingEnv:
         return EnvState(
             data=data, obs=obs, reward=zero, termination=zero, truncation=zero, done=zero,
             final_critic_obs=obs.critic, info=info, metrics=self._zero_metrics(),
-            episode_return=zero, episode_length=zero,
+            episode_return=zero, episode_length=zero, step_clip=clip, step_time=info.time,
         )
 
     # ------------------------------------------------------------------ step
@@ -242,6 +253,7 @@ class TrackingEnv:
             final_critic_obs=obs.critic, info=info, metrics=metrics,
             episode_return=state.episode_return + reward,
             episode_length=state.episode_length + 1.0,
+            step_clip=info.clip, step_time=t,
         )
         fresh = self.reset(k_reset, params)
         return self._auto_reset(stepped, fresh)
