@@ -13,7 +13,7 @@ from typing import Annotated
 
 import tyro
 
-from ghost_jax.cli import motion
+from ghost_jax.cli import motion, train
 from ghost_jax.motion.clip import MotionFormatError
 from ghost_jax.robots.spec import RobotSpecError
 
@@ -25,7 +25,9 @@ class Motion:
     cmd: Annotated[motion.MotionCommand, tyro.conf.arg(name="")]
 
 
-SUBCOMMANDS = {"motion": Motion}
+SUBCOMMANDS = {"motion": Motion, "eval": train.Eval}
+# Groups whose members each have their own dataclass: NAME MEMBER [ARGS...].
+GROUPS = {"train": {"teacher": (train.TrainTeacher, train.run_train)}}
 # Benchmarks live in experiments/ (not in the package); their own parsers take the arguments.
 BENCHMARKS = {"env": "experiments.bench_env"}
 
@@ -37,17 +39,29 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv[:1] == ["bench"]:
         return _bench(argv[1:])
-    cmd = tyro.extras.subcommand_cli_from_dict(
-        SUBCOMMANDS, args=argv, prog="ghost-jax", config=(tyro.conf.OmitSubcommandPrefixes,)
-    )
     try:
+        if argv[:1] and argv[0] in GROUPS:
+            return _group(argv[0], argv[1:])
+        cmd = tyro.extras.subcommand_cli_from_dict(
+            SUBCOMMANDS, args=argv, prog="ghost-jax",
+            config=(tyro.conf.OmitSubcommandPrefixes,),
+        )
         if isinstance(cmd, Motion):
             return motion.run(cmd.cmd)
-        raise AssertionError(f"unhandled command {cmd!r}")
+        return train.run_eval(cmd)
     except USER_ERRORS as err:
         text = str(err).strip()
         print(f"error: {text.splitlines()[0] if text else type(err).__name__}", file=sys.stderr)
         return 2
+
+
+def _group(name: str, argv: list[str]) -> int:
+    members = GROUPS[name]
+    if not argv or argv[0] not in members:
+        print(f"usage: ghost-jax {name} {{{','.join(members)}}} [ARGS...]", file=sys.stderr)
+        return 2
+    cls, run = members[argv[0]]
+    return run(tyro.cli(cls, args=argv[1:], prog=f"ghost-jax {name} {argv[0]}"))
 
 
 def _bench(argv: list[str]) -> int:

@@ -27,6 +27,8 @@ class TrackingConfig:
       domain_randomization: sample friction, masses, CoM and gains per episode; push the robot.
       refresh_kinematics: recompute body poses/velocities after the physics substeps so that
         observations and rewards see the current state (else they lag one substep).
+      action_clip: actions are clipped to ±action_clip before use (PD targets stay within
+        q0 ± action_clip·s, and the action-rate penalty stays bounded).
     """
 
     control_dt: float = 0.02
@@ -36,6 +38,7 @@ class TrackingConfig:
     actor_anchor_pos: bool = True
     domain_randomization: bool = True
     refresh_kinematics: bool = True
+    action_clip: float = 5.0
 
     @property
     def episode_steps(self) -> int:

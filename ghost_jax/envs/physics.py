@@ -48,9 +48,12 @@ class DomainSample:
         )
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True, eq=False)
 class PhysicsIds:
-    """Static index arrays resolved once from the model (numpy, never traced)."""
+    """Static index arrays resolved once from the model (numpy, never traced).
+
+    Compared by identity (it holds arrays), so it can sit in a pytree's static metadata.
+    """
 
     tracked_body_ids: np.ndarray  # (K,)
     anchor_index: int  # index of the anchor body inside the tracked list

@@ -17,7 +17,6 @@ from ghost_jax.envs.config import RewardParams
 from ghost_jax.envs.physics import RobotKinematics
 from ghost_jax.motion.library import MotionFrame
 
-
 TRACKING_TERMS = (
     "anchor_pos", "anchor_ori", "body_pos", "body_ori", "body_lin_vel", "body_ang_vel",
     "joint_pos",

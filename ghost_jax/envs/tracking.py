@@ -198,6 +198,7 @@ class TrackingEnv:
     def step(self, state: EnvState, action: jax.Array, params: TrackingParams) -> EnvState:
         """Apply ``action`` (J,) for one control period; auto-reset if the episode ended."""
         info = state.info
+        action = jnp.clip(action, -self.cfg.action_clip, self.cfg.action_clip)
         key, k_push, k_obs, k_reset = jax.random.split(info.key, 4)
         model = self._model(info.domain)
         data, next_push = self._maybe_push(k_push, params, state.data, info.next_push)

@@ -1,0 +1,112 @@
+"""``ghost-jax train teacher ...`` and ``ghost-jax eval RUN_DIR ...``."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+from typing import Annotated, Literal
+
+import tyro
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainTeacher:
+    """Train a PPO tracking teacher (MLP, MoE or ΔMoE actor) in MJX."""
+
+    out: Path
+    """Run directory (config, checkpoints, metrics.csv, TensorBoard)."""
+    motions: tuple[str, ...] = ()
+    """Motion files (CSV, npz, pkl); empty: the built-in set."""
+    fps: float | None = None
+    """Frame rate of motion files that carry none (G1 CSVs: 60 for g1_moves)."""
+    network: Literal["mlp", "moe", "dmoe"] = "dmoe"
+    num_envs: int = 4096
+    steps: int = 50_000_000
+    """Total environment steps (rounded up to whole updates)."""
+    rollout_steps: int = 24
+    iterations_per_update: int = 10
+    hidden: tuple[int, ...] = (512, 256, 128)
+    num_bins: int = 20
+    seed: int = 0
+    checkpoint_every: int = 5
+    resume: bool = False
+    evaluate: bool = True
+    """Evaluate every clip in MJX after training (writes eval.json)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Eval:
+    """Evaluate a run's newest checkpoint on its clips (or --motions) in MJX."""
+
+    run_dir: Annotated[Path, tyro.conf.Positional]
+    motions: tuple[str, ...] = ()
+    json: bool = False
+
+
+TrainCommand = Annotated[TrainTeacher, tyro.conf.subcommand("teacher")]
+
+
+def run_train(cmd: TrainTeacher) -> int:
+    from ghost_jax.nets.actor_critic import NetworkConfig
+    from ghost_jax.teacher import loop
+    from ghost_jax.teacher.train import TeacherConfig
+
+    num_minibatches = 4 if cmd.num_envs >= 4 else 1
+    teacher = TeacherConfig(
+        num_envs=cmd.num_envs, rollout_steps=cmd.rollout_steps,
+        num_minibatches=num_minibatches, iterations_per_update=cmd.iterations_per_update,
+        network=NetworkConfig(kind="mlp" if cmd.network == "dmoe" else cmd.network,
+                              actor_hidden=cmd.hidden, critic_hidden=cmd.hidden),
+        num_bins=cmd.num_bins,
+    )
+    cfg = loop.RunConfig(teacher=teacher, motions=cmd.motions, motion_fps=cmd.fps,
+                         seed=cmd.seed, total_steps=cmd.steps,
+                         checkpoint_every=cmd.checkpoint_every)
+    if cmd.network == "dmoe":
+        cfg = _with_dmoe(cfg)
+    loop.train(cfg, cmd.out, resume=cmd.resume)
+    print(f"run directory: {cmd.out} (config.json, checkpoints/, metrics.csv, tb/)")
+    if cmd.evaluate:
+        return run_eval(Eval(cmd.out))
+    return 0
+
+
+def _with_dmoe(cfg):
+    """ΔMoE needs the env's observation layout for its condition groups."""
+    from ghost_jax.teacher import loop
+    from ghost_jax.teacher.train import dmoe_groups
+
+    env = loop.build_env(cfg)
+    net = dataclasses.replace(cfg.teacher.network, kind="dmoe",
+                              condition_groups=dmoe_groups(env))
+    return dataclasses.replace(cfg, teacher=dataclasses.replace(cfg.teacher, network=net))
+
+
+def run_eval(cmd: Eval) -> int:
+    import jax
+
+    from ghost_jax.eval.mjx_eval import evaluate
+    from ghost_jax.teacher import loop
+
+    cfg, teacher, state, env = loop.load_run(cmd.run_dir)
+    if cmd.motions:
+        env = loop.build_env(cfg, cmd.motions)
+
+    def policy(obs: jax.Array) -> jax.Array:
+        return teacher.policy(state.ppo.params, state.actor_norm, obs)
+
+    result = evaluate(env, policy)
+    result.update(run=str(cmd.run_dir), iteration=int(state.iteration),
+                  env_steps=int(state.iteration) * cfg.teacher.steps_per_iteration)
+    (cmd.run_dir / "eval.json").write_text(json.dumps(result, indent=1))
+    if cmd.json:
+        print(json.dumps(result, indent=1))
+    else:
+        o = result["overall"]
+        for name, r in result["clips"].items():
+            print(f"{name:32s} success {r['success']:.0f}  E_mpjpe {r['e_mpjpe']:.3f} rad  "
+                  f"E_mpkpe {r['e_mpkpe']:.3f} m  ({r['steps']} steps)")
+        print(f"overall: success {o['success']:.3f}  E_mpjpe {o['e_mpjpe']:.3f} rad  "
+              f"E_mpkpe {o['e_mpkpe']:.3f} m  (eval.json in {cmd.run_dir})")
+    return 0

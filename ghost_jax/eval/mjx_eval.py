@@ -1,0 +1,83 @@
+"""Evaluate a policy in MJX: every clip played once from its first frame, deterministically.
+
+No domain randomisation, no observation or reset noise, no time-out: an episode ends at the
+clip's end (success if nothing failed on the way, see ``metrics.episode_success``) or at the
+first termination. Errors are averaged over the steps the robot was alive.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ghost_jax.envs.config import default_params, eval_params
+from ghost_jax.envs.tracking import TrackingEnv
+from ghost_jax.eval.metrics import FAIL_MPKPE
+
+Policy = Callable[[jax.Array], jax.Array]  # raw actor obs (N, A_obs) -> action (N, A)
+
+
+def evaluation_env(env: TrackingEnv) -> TrackingEnv:
+    """``env`` without randomisation and with a time limit beyond every clip."""
+    longest = float(np.max(np.asarray(env.lib.clip_length))) / env.lib.fps
+    cfg = dataclasses.replace(env.cfg, domain_randomization=False,
+                              episode_seconds=longest + 10.0)
+    return env.replace(cfg=cfg)
+
+
+def rollout_clips(env: TrackingEnv, policy: Policy, key: jax.Array, num_steps: int) -> dict:
+    """Play all C clips in parallel for ``num_steps`` control steps; per-step records (T, C)."""
+    num_clips = env.lib.num_clips
+    params = eval_params(default_params(num_clips))
+    clips = jnp.arange(num_clips, dtype=jnp.int32)
+    state = jax.vmap(env.reset_at, in_axes=(0, None, 0, None))(
+        jax.random.split(key, num_clips), params, clips, jnp.float32(0.0))
+
+    def one(state, _):
+        nxt = jax.vmap(env.step, in_axes=(0, 0, None))(state, policy(state.obs.actor), params)
+        rec = {k: nxt.metrics[k] for k in ("error/mpjpe", "error/mpkpe", "error/mpkpe_local",
+                                           "error/vel")}
+        rec.update(done=nxt.done, termination=nxt.termination, truncation=nxt.truncation)
+        return nxt, rec
+
+    _, records = jax.lax.scan(one, state, None, length=num_steps)
+    return records
+
+
+def summarize(records: dict, clip_names: tuple[str, ...]) -> dict:
+    """Per-clip and overall success, E_mpjpe (rad), E_mpkpe (m, global and local), E_vel."""
+    rec = {k: np.asarray(v) for k, v in records.items()}
+    done = rec["done"] > 0
+    num_steps, num_clips = done.shape
+    first_done = np.where(done.any(0), done.argmax(0), num_steps - 1)
+    per_clip = {}
+    for c, name in enumerate(clip_names):
+        alive = slice(0, first_done[c] + 1)
+        mpkpe = rec["error/mpkpe"][alive, c]
+        reached_end = bool(rec["truncation"][first_done[c], c] > 0)
+        failed = bool(rec["termination"][alive, c].any()) or bool(np.any(mpkpe > FAIL_MPKPE))
+        per_clip[name] = {
+            "success": float(reached_end and not failed),
+            "steps": int(first_done[c] + 1),
+            "e_mpjpe": float(rec["error/mpjpe"][alive, c].mean()),
+            "e_mpkpe": float(mpkpe.mean()),
+            "e_mpkpe_local": float(rec["error/mpkpe_local"][alive, c].mean()),
+            "e_vel": float(rec["error/vel"][alive, c].mean()),
+        }
+    keys = ("success", "e_mpjpe", "e_mpkpe", "e_mpkpe_local", "e_vel")
+    overall = {k: float(np.mean([v[k] for v in per_clip.values()])) for k in keys}
+    return {"overall": overall, "clips": per_clip}
+
+
+def evaluate(env: TrackingEnv, policy: Policy, key: jax.Array | None = None) -> dict:
+    """Evaluate ``policy`` on every clip of ``env.lib``; see ``summarize`` for the result."""
+    env = evaluation_env(env)
+    num_steps = int(np.max(np.asarray(env.lib.clip_length))) + 1
+    key = jax.random.PRNGKey(0) if key is None else key
+    run = jax.jit(rollout_clips, static_argnums=(1, 3))
+    records = run(env, policy, key, num_steps)
+    return summarize(records, env.lib.clip_names)

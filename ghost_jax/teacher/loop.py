@@ -1,0 +1,193 @@
+"""The thin Python loop around the compiled teacher: logging, checkpoints, resume, NaN guard.
+
+A run directory holds ``config.json`` (everything needed to rebuild env and network),
+``checkpoints/`` (orbax, the last ``keep`` saves), ``metrics.csv``, TensorBoard event files and,
+after evaluation, ``eval.json``. ``--resume`` restores the newest checkpoint (network,
+optimiser, normalisers, sampler, iteration, key) and continues; environments restart from
+fresh resets. Parameters that turn non-finite stop the run without saving them, so the newest
+checkpoint stays the last good one.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+import orbax.checkpoint as ocp
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+from tensorboardX import SummaryWriter
+
+from ghost_jax.envs.config import TrackingConfig
+from ghost_jax.envs.tracking import TrackingEnv, make_tracking_env
+from ghost_jax.motion.builtin import builtin_clips
+from ghost_jax.motion.library import DEFAULT_FPS, build_library
+from ghost_jax.nets.actor_critic import config_from_dict, config_to_dict
+from ghost_jax.robots import load_robot
+from ghost_jax.teacher.train import (
+    Teacher,
+    TeacherConfig,
+    TeacherHyper,
+    TrainState,
+    make_train,
+    params_finite,
+)
+
+
+class NonFiniteParams(RuntimeError):
+    """The network parameters became NaN/inf; the newest checkpoint is the last good one."""
+
+
+@dataclasses.dataclass(frozen=True)
+class RunConfig:
+    """What a run was made of (``config.json``)."""
+
+    teacher: TeacherConfig
+    env: TrackingConfig = TrackingConfig()
+    motions: tuple[str, ...] = ()  # empty: the built-in set
+    motion_fps: float | None = None  # frame rate of inputs that carry none
+    robot: str = "g1"
+    seed: int = 0
+    total_steps: int = 1_000_000
+    checkpoint_every: int = 5  # updates
+    keep: int = 3
+
+    def num_updates(self) -> int:
+        per_update = self.teacher.steps_per_iteration * self.teacher.iterations_per_update
+        return max(1, -(-self.total_steps // per_update))
+
+
+def run_config_to_dict(cfg: RunConfig) -> dict:
+    d = dataclasses.asdict(cfg)
+    d["teacher"]["network"] = config_to_dict(cfg.teacher.network)
+    return json.loads(json.dumps(d))
+
+
+def run_config_from_dict(d: dict) -> RunConfig:
+    t = dict(d["teacher"])
+    t["network"] = config_from_dict(t["network"])
+    from ghost_jax.rl.ppo_loss import PPOLossConfig
+
+    t["loss"] = PPOLossConfig(**t["loss"])
+    env = dict(d["env"])
+    env["future_steps"] = tuple(env["future_steps"])
+    return RunConfig(teacher=TeacherConfig(**t), env=TrackingConfig(**env),
+                     **{k: (tuple(v) if k == "motions" else v) for k, v in d.items()
+                        if k not in ("teacher", "env")})
+
+
+def load_clips(spec, motions: tuple[str, ...], fps: float | None):
+    """Clips from files (any supported format), or the built-in set when none are given."""
+    if not motions:
+        return builtin_clips(spec)
+    from ghost_jax.motion.formats import load_motion
+
+    return [load_motion(Path(p), spec, fps=fps) for p in motions]
+
+
+def build_env(cfg: RunConfig, motions: tuple[str, ...] | None = None) -> TrackingEnv:
+    spec = load_robot(cfg.robot)
+    clips = load_clips(spec, cfg.motions if motions is None else motions, cfg.motion_fps)
+    return make_tracking_env(spec, build_library(clips, spec, DEFAULT_FPS), cfg.env)
+
+
+def _saved(state: TrainState) -> dict:
+    """The parts of the train state a checkpoint keeps (env states are re-sampled)."""
+    return {"ppo": state.ppo, "actor_norm": state.actor_norm, "critic_norm": state.critic_norm,
+            "sampler": state.sampler, "env_params": state.env_params, "key": state.key,
+            "iteration": state.iteration}
+
+
+def restore_latest(ckpt_dir: Path, template: TrainState) -> TrainState | None:
+    """The newest checkpoint in ``ckpt_dir`` merged into ``template`` (None if there is none)."""
+    with ocp.CheckpointManager(ckpt_dir.resolve()) as mgr:
+        step = mgr.latest_step()
+        if step is None:
+            return None
+        abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, _saved(template))
+        restored = mgr.restore(step, args=ocp.args.StandardRestore(abstract))
+    return template.replace(**restored)
+
+
+def load_run(run_dir: Path) -> tuple[RunConfig, Teacher, TrainState, TrackingEnv]:
+    """Rebuild a run's env and teacher and restore its newest checkpoint."""
+    cfg = run_config_from_dict(json.loads((run_dir / "config.json").read_text()))
+    env = build_env(cfg)
+    teacher = make_train(dataclasses.replace(cfg.teacher, num_envs=cfg.teacher.num_minibatches),
+                         env)
+    template = jax.jit(teacher.init)(jax.random.PRNGKey(cfg.seed), TeacherHyper(), env)
+    state = restore_latest(run_dir / "checkpoints", template)
+    if state is None:
+        raise FileNotFoundError(f"{run_dir}: no checkpoint to evaluate")
+    return cfg, teacher, state, env
+
+
+def train(cfg: RunConfig, run_dir: Path, resume: bool = False, log=print) -> TrainState:
+    """Train (or continue) a teacher into ``run_dir``; returns the final state."""
+    run_dir.mkdir(parents=True, exist_ok=True)
+    config_path = run_dir / "config.json"
+    if resume and config_path.exists():
+        cfg = dataclasses.replace(run_config_from_dict(json.loads(config_path.read_text())),
+                                  total_steps=cfg.total_steps)
+    env = build_env(cfg)
+    teacher = make_train(cfg.teacher, env)
+    cfg = dataclasses.replace(cfg, teacher=teacher.cfg)
+    config_path.write_text(json.dumps(run_config_to_dict(cfg), indent=1))
+    hyper = TeacherHyper()
+    t0 = time.time()
+    state = jax.jit(teacher.init)(jax.random.PRNGKey(cfg.seed), hyper, env)
+    ckpt_dir = (run_dir / "checkpoints").resolve()
+    if resume:
+        restored = restore_latest(ckpt_dir, state)
+        if restored is not None:
+            state = restored
+            log(f"resumed from iteration {int(state.iteration)}")
+    update = jax.jit(teacher.update, donate_argnums=(0,))
+    per_update = cfg.teacher.iterations_per_update
+    first = int(state.iteration) // per_update
+    total = cfg.num_updates()
+    options = ocp.CheckpointManagerOptions(max_to_keep=cfg.keep)
+    writer = SummaryWriter(str(run_dir / "tb"))
+    csv_path = run_dir / "metrics.csv"
+    fields: list[str] | None = None
+    with ocp.CheckpointManager(ckpt_dir, options=options) as mgr, Progress(
+        TextColumn("[bold]teacher"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
+        TextColumn("{task.fields[info]}"), TimeElapsedColumn(), transient=False,
+    ) as bar:
+        task = bar.add_task("train", total=total, completed=first, info="compiling...")
+        for u in range(first, total):
+            tu = time.time()
+            new_state, metrics = update(state, hyper, env)
+            if not bool(params_finite(new_state)):
+                raise NonFiniteParams(
+                    f"parameters became non-finite at update {u}; newest checkpoint kept")
+            state = new_state
+            row = {k: float(np.mean(np.asarray(v))) for k, v in metrics.items()
+                   if np.asarray(v).ndim == 1}
+            iteration = int(state.iteration)
+            env_steps = iteration * cfg.teacher.steps_per_iteration
+            row.update(iteration=iteration, env_steps=env_steps, wall_s=time.time() - t0,
+                       steps_per_s=per_update * cfg.teacher.steps_per_iteration
+                       / (time.time() - tu))
+            for k, v in row.items():
+                writer.add_scalar(k, v, env_steps)
+            if fields is None:
+                fields = sorted(row)
+                new_file = not csv_path.exists() or not resume
+                with csv_path.open("w" if new_file else "a", newline="") as f:
+                    if new_file:
+                        csv.DictWriter(f, fields).writeheader()
+            with csv_path.open("a", newline="") as f:
+                csv.DictWriter(f, fields, extrasaction="ignore").writerow(row)
+            info = (f"{row['steps_per_s']:,.0f} steps/s  fail {row['episode/failure_rate']:.2f}"
+                    f"  reward {row['train/reward']:.2f}")
+            bar.update(task, advance=1, info=info)
+            if (u + 1) % cfg.checkpoint_every == 0 or u + 1 == total:
+                mgr.save(iteration, args=ocp.args.StandardSave(_saved(state)))
+        mgr.wait_until_finished()
+    writer.close()
+    return state
