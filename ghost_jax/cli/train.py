@@ -30,6 +30,8 @@ class TrainTeacher:
     num_bins: int = 20
     seed: int = 0
     checkpoint_every: int = 5
+    minutes: float | None = None
+    """Wall-clock budget of this call; checkpoints and stops (continue with --resume)."""
     resume: bool = False
     evaluate: bool = True
     """Evaluate every clip in MJX after training (writes eval.json)."""
@@ -62,7 +64,7 @@ def run_train(cmd: TrainTeacher) -> int:
     )
     cfg = loop.RunConfig(teacher=teacher, motions=cmd.motions, motion_fps=cmd.fps,
                          seed=cmd.seed, total_steps=cmd.steps,
-                         checkpoint_every=cmd.checkpoint_every)
+                         checkpoint_every=cmd.checkpoint_every, max_minutes=cmd.minutes)
     if cmd.network == "dmoe":
         cfg = _with_dmoe(cfg)
     loop.train(cfg, cmd.out, resume=cmd.resume)

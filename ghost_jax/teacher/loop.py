@@ -55,6 +55,7 @@ class RunConfig:
     total_steps: int = 1_000_000
     checkpoint_every: int = 5  # updates
     keep: int = 3
+    max_minutes: float | None = None  # wall-clock budget of this call (checkpoint, then stop)
 
     def num_updates(self) -> int:
         per_update = self.teacher.steps_per_iteration * self.teacher.iterations_per_update
@@ -132,7 +133,7 @@ def train(cfg: RunConfig, run_dir: Path, resume: bool = False, log=print) -> Tra
     config_path = run_dir / "config.json"
     if resume and config_path.exists():
         cfg = dataclasses.replace(run_config_from_dict(json.loads(config_path.read_text())),
-                                  total_steps=cfg.total_steps)
+                                  total_steps=cfg.total_steps, max_minutes=cfg.max_minutes)
     env = build_env(cfg)
     teacher = make_train(cfg.teacher, env)
     cfg = dataclasses.replace(cfg, teacher=teacher.cfg)
@@ -186,8 +187,13 @@ def train(cfg: RunConfig, run_dir: Path, resume: bool = False, log=print) -> Tra
             info = (f"{row['steps_per_s']:,.0f} steps/s  fail {row['episode/failure_rate']:.2f}"
                     f"  reward {row['train/reward']:.2f}")
             bar.update(task, advance=1, info=info)
-            if (u + 1) % cfg.checkpoint_every == 0 or u + 1 == total:
+            out_of_time = cfg.max_minutes is not None and time.time() - t0 > 60 * cfg.max_minutes
+            if (u + 1) % cfg.checkpoint_every == 0 or u + 1 == total or out_of_time:
                 mgr.save(iteration, args=ocp.args.StandardSave(_saved(state)))
+            if out_of_time:
+                log(f"stopping at the {cfg.max_minutes} min budget (iteration {iteration}); "
+                    "continue with --resume")
+                break
         mgr.wait_until_finished()
     writer.close()
     return state

@@ -1,0 +1,40 @@
+#!/usr/bin/env bash
+# One scripted GPU call: a ΔMoE teacher on one short g1_moves dance clip, then MJX evaluation.
+# Carry [".whl", ".data"]; .data/ holds the clip (copied from ../shared/data, never committed).
+# Writes metrics.csv, eval.json, config.json and teacher_single_clip.json into $OUT.
+set -uo pipefail
+python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target "$PWD/.site" .whl/*.whl \
+  && export PYTHONPATH="$PWD/.site:$PWD" PYTHONUNBUFFERED=1 || exit 1
+OUT="${OUT:-$PWD/experiments/results}"
+CLIP="${CLIP:-.data/J_ShortDance16_JazzWalk.csv.gz}"
+MINUTES="${MINUTES:-7}"
+nvidia-smi -L
+RUN=runs/teacher_single_clip
+cmd=(python3 -m ghost_jax.cli.main train teacher --out "$RUN" --motions "$CLIP" --fps 60
+     --network dmoe --num-envs "${NUM_ENVS:-4096}" --steps 2000000000 --minutes "$MINUTES"
+     --iterations-per-update 10 --checkpoint-every 10)
+echo "${cmd[*]}"
+"${cmd[@]}" 2>&1 | grep -v "Failed to import" | tail -20
+cp "$RUN/metrics.csv" "$RUN/eval.json" "$RUN/config.json" "$OUT/" 2>/dev/null
+python3 - "$RUN" "$OUT" "${cmd[*]}" <<'PY'
+import csv, datetime, json, os, subprocess, sys
+run, out, command = sys.argv[1:]
+import jax
+rows = list(csv.DictReader(open(f"{run}/metrics.csv")))
+ev = json.load(open(f"{run}/eval.json"))
+cfg = json.load(open(f"{run}/config.json"))
+rec = {
+    "device": jax.devices()[0].device_kind, "date": datetime.date.today().isoformat(),
+    "commit": os.environ.get("GHOST_JAX_COMMIT", "unknown"), "command": command,
+    "network": cfg["teacher"]["network"]["kind"], "motions": cfg["motions"],
+    "train_minutes": float(rows[-1]["wall_s"]) / 60, "env_steps": int(rows[-1]["env_steps"]),
+    "steps_per_s_last": float(rows[-1]["steps_per_s"]),
+    "success": ev["overall"]["success"], "e_mpjpe": ev["overall"]["e_mpjpe"],
+    "e_mpkpe": ev["overall"]["e_mpkpe"], "clips": ev["clips"],
+    "curve": [{k: float(r[k]) for k in ("wall_s", "env_steps", "episode/failure_rate",
+                                         "train/reward", "env/error/mpkpe")} for r in rows],
+}
+json.dump(rec, open(f"{out}/teacher_single_clip.json", "w"), indent=1)
+print(json.dumps({k: rec[k] for k in ("device", "train_minutes", "env_steps", "success",
+                                        "e_mpjpe", "e_mpkpe", "steps_per_s_last")}))
+PY
