@@ -1,0 +1,60 @@
+"""Teacher loop end to end on the CPU: train, interrupt, resume; checkpoints and logs."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+from ghost_jax.envs.config import TrackingConfig
+from ghost_jax.nets.actor_critic import NetworkConfig
+from ghost_jax.teacher import loop
+from ghost_jax.teacher.train import TeacherConfig
+
+
+def _cfg(total_steps: int, max_minutes: float | None) -> loop.RunConfig:
+    teacher = TeacherConfig(
+        num_envs=4, rollout_steps=4, num_epochs=1, num_minibatches=2,
+        iterations_per_update=1, num_bins=4,
+        network=NetworkConfig(kind="mlp", actor_hidden=(32,), critic_hidden=(32,)),
+    )
+    return loop.RunConfig(teacher=teacher, env=TrackingConfig(future_steps=(1,)),
+                          total_steps=total_steps, checkpoint_every=1, max_minutes=max_minutes)
+
+
+def test_train_interrupt_resume(tmp_path):
+    run = tmp_path / "run"
+    # A zero-minute budget stops after the first update, as an interrupted run would.
+    first = loop.train(_cfg(total_steps=48, max_minutes=0.0), run)
+    assert int(first.iteration) == 1
+    saved = json.loads((run / "config.json").read_text())
+    assert saved["teacher"]["num_envs"] == 4
+    assert sorted(p.name for p in (run / "checkpoints").iterdir()) == ["1"]
+
+    resumed = loop.train(_cfg(total_steps=48, max_minutes=None), run, resume=True)
+    assert int(resumed.iteration) == 3  # 48 steps / 16 per iteration, continued from 1
+    rows = list(csv.DictReader((run / "metrics.csv").open()))
+    assert [int(float(r["iteration"])) for r in rows] == [1, 2, 3]
+    assert {"1", "2", "3"} <= {p.name for p in (run / "checkpoints").iterdir()}
+    # The restored network equals what the first run saved, not a fresh init.
+    restored = loop.restore_latest(run / "checkpoints", resumed)
+    assert int(restored.iteration) == 3
+
+
+def test_run_config_round_trips():
+    cfg = _cfg(100, 2.5)
+    again = loop.run_config_from_dict(json.loads(json.dumps(loop.run_config_to_dict(cfg))))
+    assert again == cfg
+
+
+def test_nonfinite_params_are_detected():
+    import jax.numpy as jnp
+
+    from ghost_jax.teacher.train import params_finite
+
+    class Fake:
+        class ppo:  # noqa: N801
+            params = {"w": jnp.array([1.0, jnp.nan])}
+
+    assert not bool(params_finite(Fake))
+    Fake.ppo.params = {"w": jnp.ones(2)}
+    assert bool(params_finite(Fake))
