@@ -42,7 +42,7 @@ class TrackingConfig:
 
     @property
     def episode_steps(self) -> int:
-        return int(round(self.episode_seconds / self.control_dt))
+        return round(self.episode_seconds / self.control_dt)
 
 
 @struct.dataclass

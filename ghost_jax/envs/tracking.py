@@ -350,7 +350,7 @@ def make_tracking_env(
 ) -> TrackingEnv:
     """Build the env for ``spec``'s robot tracking the clips of ``lib``."""
     mj_model = spec.mj_model()
-    substeps = int(round(cfg.control_dt / mj_model.opt.timestep))
+    substeps = round(cfg.control_dt / mj_model.opt.timestep)
     if not np.isclose(substeps * mj_model.opt.timestep, cfg.control_dt):
         raise ValueError(
             f"control_dt {cfg.control_dt} is not a multiple of the timestep {mj_model.opt.timestep}"

@@ -52,7 +52,7 @@ def summarize(records: dict, clip_names: tuple[str, ...]) -> dict:
     """Per-clip and overall success, E_mpjpe (rad), E_mpkpe (m, global and local), E_vel."""
     rec = {k: np.asarray(v) for k, v in records.items()}
     done = rec["done"] > 0
-    num_steps, num_clips = done.shape
+    num_steps = done.shape[0]
     first_done = np.where(done.any(0), done.argmax(0), num_steps - 1)
     per_clip = {}
     for c, name in enumerate(clip_names):

@@ -118,7 +118,7 @@ def make_builtin_clip(spec: RobotSpec, name: str, fps: float = BUILTIN_FPS) -> M
     if name not in BUILTIN_CLIPS:
         raise KeyError(f"no built-in clip '{name}'; choose from {sorted(BUILTIN_CLIPS)}")
     duration, generator, text = BUILTIN_CLIPS[name]
-    t = np.arange(int(round(duration * fps)) + 1) / fps
+    t = np.arange(round(duration * fps) + 1) / fps
     offsets = generator(t)
     stance_left = offsets.pop("_stance_left", np.full_like(t, 0.5))
     joint_pos = np.tile(spec.default_joint_pos, (len(t), 1))

@@ -36,7 +36,9 @@ class MotionClip:
     def __post_init__(self) -> None:
         t = self.root_pos.shape[0]
         if self.root_pos.shape != (t, 3):
-            raise MotionFormatError(f"{self.source}: root_pos must be (T, 3), got {self.root_pos.shape}")
+            raise MotionFormatError(
+                f"{self.source}: root_pos must be (T, 3), got {self.root_pos.shape}"
+            )
         if self.root_quat.shape != (t, 4):
             raise MotionFormatError(
                 f"{self.source}: root_quat must be ({t}, 4), got {self.root_quat.shape}"

@@ -79,7 +79,8 @@ def test_frame_at_interpolates_between_frames(lib):
     np.testing.assert_allclose(jnp.linalg.norm(f.body_quat, axis=-1), 1.0, atol=1e-5)
     # Past the end the last frame holds.
     last = jax.jit(frame_at)(lib, jnp.int32(clip), jnp.float32(1e3))
-    np.testing.assert_allclose(last.root_pos, lib.frames.root_pos[start + lib.clip_length[clip] - 1])
+    end = start + int(lib.clip_length[clip]) - 1
+    np.testing.assert_allclose(last.root_pos, lib.frames.root_pos[end])
 
 
 def test_sample_stays_inside_clips(lib):

@@ -47,14 +47,14 @@ def test_run_config_round_trips():
 
 
 def test_nonfinite_params_are_detected():
+    import types
+
     import jax.numpy as jnp
 
     from ghost_jax.teacher.train import params_finite
 
-    class Fake:
-        class ppo:  # noqa: N801
-            params = {"w": jnp.array([1.0, jnp.nan])}
+    def state(w):
+        return types.SimpleNamespace(ppo=types.SimpleNamespace(params={"w": w}))
 
-    assert not bool(params_finite(Fake))
-    Fake.ppo.params = {"w": jnp.ones(2)}
-    assert bool(params_finite(Fake))
+    assert not bool(params_finite(state(jnp.array([1.0, jnp.nan]))))
+    assert bool(params_finite(state(jnp.ones(2))))
