@@ -1,0 +1,465 @@
+"""Environment throughput: our G1 tracking env against MuJoCo Playground's G1 joystick env.
+
+For each batch size N the benchmark jits one call that runs ``--steps`` control steps of N
+envs in a ``lax.scan`` (uniform random actions in [-1, 1] drawn inside from a key, auto-reset
+on, rewards summed so nothing is dead code) and reports
+
+* env steps/s = N · steps / median wall time of one call (after a warm-up call),
+* physics steps/s = env steps/s · physics substeps per control step,
+* compile time = wall time of ``jit(...).lower(...).compile()`` of that call (the first-call
+  cost; the reset program is compiled and timed apart as ``*_reset_compile_s``).
+
+Ours is measured with domain randomisation (the default ``TrackingConfig``, main columns) and
+without (``ours_nodr_*``); Playground's ``G1JoystickFlatTerrain`` (impl="jax", brax training
+wrappers, see ``experiments/playground_g1.py``) with or without its training-time randomiser
+(``--playground-no-dr``). Results go to ``experiments/results/env_throughput.json`` (``--out``)
+and are rewritten after every measurement, so a run cut short still leaves what it measured.
+
+    python -m experiments.bench_env --num-envs 1024 4096 8192 --steps 50 --repeats 5 --playground
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import gc
+import importlib.metadata as _md
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+DEFAULT_OUT = Path(__file__).resolve().parent / "results" / "env_throughput.json"
+
+# step_fn(env_args, state, actions (N, A)) -> state with .reward (N,)
+StepFn = Callable[[Any, Any, jax.Array], Any]
+
+
+# --------------------------------------------------------------------------- timing core
+def make_rollout(step_fn: StepFn, num_envs: int, action_size: int, steps: int) -> Callable:
+    """``rollout(env_args, state, key) -> (state, key, reward_sum)``: ``steps`` env steps."""
+
+    def rollout(env_args: Any, state: Any, key: jax.Array) -> tuple[Any, jax.Array, jax.Array]:
+        def body(carry: tuple, _: None) -> tuple[tuple, None]:
+            s, k, total = carry
+            k, k_act = jax.random.split(k)
+            actions = jax.random.uniform(k_act, (num_envs, action_size), minval=-1.0, maxval=1.0)
+            s = step_fn(env_args, s, actions)
+            return (s, k, total + jnp.sum(s.reward)), None
+
+        (state, key, total), _ = jax.lax.scan(
+            body, (state, key, jnp.float32(0.0)), None, length=steps
+        )
+        return state, key, total
+
+    return rollout
+
+
+def _block(x: Any) -> Any:
+    return jax.block_until_ready(x)
+
+
+class Job:
+    """One (env variant, batch size) measurement: lowered, then compiled, then timed."""
+
+    def __init__(self, name: str, num_envs: int, bench: Any, steps: int, seed: int) -> None:
+        self.name, self.num_envs, self.bench, self.steps = name, num_envs, bench, steps
+        self.substeps, self.action_size = bench.substeps, bench.action_size
+        k_reset, self.k_run = jax.random.split(jax.random.PRNGKey(seed))
+        self.keys = jax.random.split(k_reset, num_envs)
+        self.timings: dict[str, Any] = {}
+
+    def lower(self) -> None:
+        """Trace and lower reset and rollout (Python, holds the GIL: main thread only)."""
+        args = self.bench.args
+        t0 = time.perf_counter()
+        self._reset_lowered = jax.jit(self.bench.reset).lower(args, self.keys)
+        self.timings["reset_lower_s"] = time.perf_counter() - t0
+        state_shape = self._reset_lowered.out_info
+        rollout = make_rollout(self.bench.step, self.num_envs, self.action_size, self.steps)
+        t0 = time.perf_counter()
+        self._lowered = jax.jit(rollout, donate_argnums=(1,)).lower(args, state_shape,
+                                                                     self.k_run)
+        self.timings["lower_s"] = time.perf_counter() - t0
+
+    def compile(self, mode: str) -> None:
+        """XLA-compile both programs (releases the GIL: may run in a worker thread)."""
+        t0 = time.perf_counter()
+        self._reset_c = self._reset_lowered.compile()
+        self.timings["reset_xla_compile_s"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        self._rollout_c = self._lowered.compile()
+        self.timings["xla_compile_s"] = time.perf_counter() - t0
+        t = self.timings
+        t["compile_s"] = t["lower_s"] + t["xla_compile_s"]
+        t["reset_compile_s"] = t["reset_lower_s"] + t["reset_xla_compile_s"]
+        t["compile_mode"] = mode
+        del self._lowered, self._reset_lowered
+
+    def run(self, repeats: int) -> tuple[dict[str, Any], Any]:
+        """Reset, one warm-up call, then ``repeats`` timed calls; returns (timings, state)."""
+        args, k = self.bench.args, self.k_run
+        t0 = time.perf_counter()
+        state = _block(self._reset_c(args, self.keys))
+        self.timings["reset_run_s"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        state, k, total = _block(self._rollout_c(args, state, k))
+        self.timings["first_run_s"] = time.perf_counter() - t0
+        walls = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            state, k, total = _block(self._rollout_c(args, state, k))
+            walls.append(time.perf_counter() - t0)
+        median = statistics.median(walls)
+        self.timings.update(
+            env_sps=self.num_envs * self.steps / median,
+            wall_s=walls,
+            median_wall_s=median,
+            reward_sum_finite=bool(np.isfinite(float(total))),
+        )
+        del self._rollout_c, self._reset_c
+        return self.timings, state
+
+
+def time_env(bench: Any, num_envs: int, steps: int, repeats: int,
+             seed: int = 0) -> tuple[dict[str, Any], Any]:
+    """Lower, compile and time one env at one batch size; returns (timings, final state)."""
+    job = Job("env", num_envs, bench, steps, seed)
+    job.lower()
+    job.compile("sequential")
+    return job.run(repeats)
+
+
+# --------------------------------------------------------------------------- settings
+def _static_int(x: Any) -> int | None:
+    if x is None:
+        return None
+    return int(np.asarray(x).reshape(-1)[0])
+
+
+def physics_settings(mj_model: mujoco.MjModel, mjx_model: Any, data: Any, substeps: int) -> dict:
+    """Solver options of the model and the static sizes of the (batched) MJX data."""
+    opt = mj_model.opt
+    impl = getattr(data, "_impl", data)
+    contact = getattr(impl, "contact", None)
+    ncon = _static_int(getattr(impl, "ncon", None))
+    if ncon is None and contact is not None:
+        ncon = int(contact.dist.shape[-1])
+    efc_j = getattr(impl, "efc_J", None)
+    nefc = _static_int(getattr(impl, "nefc", None))
+    if nefc is None and efc_j is not None:
+        nefc = int(efc_j.shape[-2])
+    disabled = [
+        name for name, bit in mujoco.mjtDisableBit.__members__.items()
+        if name.startswith("mjDSBL_") and int(opt.disableflags) & int(bit)
+    ]
+    return {
+        "timestep": float(opt.timestep),
+        "substeps": int(substeps),
+        "control_dt": float(opt.timestep) * int(substeps),
+        "solver": mujoco.mjtSolver(int(opt.solver)).name,
+        "iterations": int(opt.iterations),
+        "ls_iterations": int(opt.ls_iterations),
+        "integrator": mujoco.mjtIntegrator(int(opt.integrator)).name,
+        "cone": mujoco.mjtCone(int(opt.cone)).name,
+        "disabled": disabled,
+        "impl": str(getattr(getattr(mjx_model, "impl", ""), "value", "")),
+        "nq": int(mj_model.nq), "nv": int(mj_model.nv), "nu": int(mj_model.nu),
+        "nbody": int(mj_model.nbody), "ngeom": int(mj_model.ngeom),
+        "npair": int(mj_model.npair),
+        "ncon": ncon,
+        "nefc": nefc,
+    }
+
+
+# --------------------------------------------------------------------------- the two envs
+class OursBench:
+    """Our tracking env (``make_tracking_env``), vmapped; env/params are jit arguments."""
+
+    def __init__(self, domain_randomization: bool) -> None:
+        from ghost_jax.envs.config import TrackingConfig, default_params
+        from ghost_jax.envs.tracking import make_tracking_env
+        from ghost_jax.motion.builtin import builtin_clips
+        from ghost_jax.motion.library import build_library
+        from ghost_jax.robots import load_robot
+
+        self.spec = load_robot("g1")
+        lib = build_library(builtin_clips(self.spec), self.spec)
+        self.cfg = TrackingConfig(domain_randomization=domain_randomization)
+        self.env = make_tracking_env(self.spec, lib, self.cfg)
+        self.params = default_params(lib.num_clips)
+        self.num_clips = int(lib.num_clips)
+        self.substeps = int(self.env.substeps)
+        self.action_size = int(self.env.action_size)
+
+    @property
+    def args(self) -> tuple:
+        return (self.env, self.params)
+
+    @staticmethod
+    def reset(args: tuple, keys: jax.Array) -> Any:
+        env, params = args
+        return jax.vmap(env.reset, in_axes=(0, None))(keys, params)
+
+    @staticmethod
+    def step(args: tuple, state: Any, actions: jax.Array) -> Any:
+        env, params = args
+        return jax.vmap(env.step, in_axes=(0, 0, None))(state, actions, params)
+
+    def describe(self, state: Any) -> dict[str, Any]:
+        s = physics_settings(self.spec.mj_model(), self.env.model, state.data, self.env.substeps)
+        s.update({
+            "env": "ghost_jax.envs.tracking.TrackingEnv (G1 motion tracking)",
+            "auto_reset": "built into TrackingEnv.step (full reset: fresh sampled start state "
+                          "computed every step, selected where done)",
+            "domain_randomization": self.cfg.domain_randomization,
+            "refresh_kinematics": self.cfg.refresh_kinematics,
+            "episode_steps": self.cfg.episode_steps,
+            "num_clips": self.num_clips,
+            "action_size": self.env.action_size,
+            "actor_obs": int(self.env.actor_spec.size),
+            "critic_obs": int(self.env.critic_spec.size),
+        })
+        return s
+
+
+class PlaygroundBench:
+    """Playground's G1 joystick env, batched and auto-reset by brax's training wrappers."""
+
+    def __init__(self, num_envs: int, domain_randomization: bool, full_reset: bool) -> None:
+        from experiments import playground_g1
+
+        self.env, self.info = playground_g1.load_env(
+            num_envs, jax.random.PRNGKey(1), domain_randomization=domain_randomization,
+            full_reset=full_reset,
+        )
+        self._models = playground_g1.model_settings(self.env)
+        self.substeps = int(self.info["substeps"])
+        self.action_size = int(self.info["action_size"])
+        # The wrapped env is a plain Python object: close over it, as brax PPO does.
+        env = self.env
+        self.reset = lambda _args, keys: env.reset(keys)
+        self.step = lambda _args, state, actions: env.step(state, actions)
+
+    args = None
+
+    def describe(self, state: Any) -> dict[str, Any]:
+        mj_model, mjx_model = self._models
+        s = physics_settings(mj_model, mjx_model, state.data, self.info["substeps"])
+        s.update(self.info)
+        return s
+
+
+# --------------------------------------------------------------------------- run + report
+def _git_commit() -> str | None:
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True,
+            cwd=Path(__file__).resolve().parent, timeout=10,
+        )
+        return out.stdout.strip() or None
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+def _version(dist: str) -> str | None:
+    try:
+        return _md.version(dist)
+    except _md.PackageNotFoundError:
+        return None
+
+
+def _free(*objs: Any) -> None:
+    for o in objs:
+        for leaf in jax.tree.leaves(o):
+            if isinstance(leaf, jax.Array):
+                leaf.delete()
+    gc.collect()
+
+
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(
+        prog="python -m experiments.bench_env",
+        description="Env steps/s and physics steps/s of our G1 tracking env (and Playground's "
+                    "G1 joystick env) at several batch sizes, with first-call compile times.",
+    )
+    p.add_argument("--num-envs", type=int, nargs="+", default=[1024, 4096, 8192])
+    p.add_argument("--steps", type=int, default=50, help="env steps per timed jitted call")
+    p.add_argument("--repeats", type=int, default=5, help="timed calls (median reported)")
+    p.add_argument("--playground", action="store_true",
+                   help="also measure MuJoCo Playground's G1JoystickFlatTerrain (impl=jax)")
+    p.add_argument("--playground-no-dr", action="store_true",
+                   help="Playground without its training-time domain randomiser (raw physics "
+                        "throughput); default wraps it with registry.get_domain_randomizer")
+    p.add_argument("--playground-full-reset", action="store_true",
+                   help="Playground auto-reset calls env.reset (default: cached first state, "
+                        "as brax PPO trains)")
+    p.add_argument("--no-ours-nodr", action="store_true",
+                   help="skip our env without domain randomisation")
+    p.add_argument("--compile-workers", type=int, default=1,
+                   help="K > 1: compile every size after the first in K threads at once "
+                        "(their compile_s is then contended, marked compile_mode)")
+    p.add_argument("--time-budget", type=float, default=None,
+                   help="seconds; start no new compile after this (partial JSON is kept)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    return p.parse_args(argv)
+
+
+def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
+    """Run the benchmark, write the JSON report, return it."""
+    args = parse_args(argv)
+    argv_list = list(sys.argv[1:] if argv is None else argv)
+    t_start = time.perf_counter()
+    device = jax.devices()[0]
+    report: dict[str, Any] = {
+        "device": device.device_kind,
+        "platform": device.platform,
+        "num_devices": jax.device_count(),
+        "date": _dt.date.today().isoformat(),
+        "commit": _git_commit() or os.environ.get("GHOST_JAX_COMMIT"),
+        "command": " ".join(["python -m experiments.bench_env", *argv_list]),
+        "steps_timed": args.steps,
+        "repeats": args.repeats,
+        "timing": "jit(lax.scan over steps of the batched step, random uniform[-1,1] actions "
+                  "drawn inside); median wall of repeats after one warm-up call; compile_s = "
+                  "trace+lower+compile of that call",
+        "versions": {
+            "python": platform.python_version(),
+            "jax": jax.__version__,
+            "jaxlib": _version("jaxlib"),
+            "mujoco": mujoco.__version__,
+            "mujoco-mjx": _version("mujoco-mjx"),
+            "brax": _version("brax"),
+            "playground": _version("playground") if args.playground else None,
+        },
+        "rows": [],
+        "complete": False,
+    }
+    env_flags = {k: os.environ[k] for k in ("XLA_FLAGS", "XLA_PYTHON_CLIENT_MEM_FRACTION",
+                                             "JAX_DEFAULT_MATMUL_PRECISION") if k in os.environ}
+    if env_flags:
+        report["env_vars"] = env_flags
+    if args.playground:
+        from experiments import playground_g1
+
+        report["playground_stub_meshes_dynamics_check"] = (
+            playground_g1.stub_meshes_leave_dynamics_unchanged())
+
+    def write() -> None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(report, indent=2) + "\n")
+
+    def over_budget() -> bool:
+        return args.time_budget is not None and time.perf_counter() - t_start > args.time_budget
+
+    # One TrackingEnv per variant, reused for every size: its static fields hold numpy
+    # arrays, so jit's cache cannot compare two separately built envs of equal config.
+    ours_cache: dict[bool, OursBench] = {}
+
+    def ours(dr: bool) -> OursBench:
+        if dr not in ours_cache:
+            ours_cache[dr] = OursBench(dr)
+        return ours_cache[dr]
+
+    variants: list[tuple[str, Callable[[int], Any]]] = [("ours", lambda n: ours(True))]
+    if not args.no_ours_nodr:
+        variants.append(("ours_nodr", lambda n: ours(False)))
+    if args.playground:
+        variants.append(("playground", lambda n: PlaygroundBench(
+            n, not args.playground_no_dr, args.playground_full_reset)))
+
+    rows: dict[int, dict[str, Any]] = {}
+    for n in args.num_envs:
+        row: dict[str, Any] = {"num_envs": n}
+        for name in dict.fromkeys([*(v for v, _ in variants), "playground"]):
+            for col in ("env_sps", "physics_sps", "compile_s"):
+                row[f"{name}_{col}"] = None
+        rows[n] = row
+        report["rows"].append(row)
+    builders = dict(variants)
+    # The head-to-head columns (ours with DR, playground) first at every size, then ours
+    # without DR, so that a --time-budget cut loses the least important numbers.
+    main_names = [v for v, _ in variants if v != "ours_nodr"]
+    order = [(n, v) for n in args.num_envs for v in main_names]
+    order += [(n, "ours_nodr") for n in args.num_envs if "ours_nodr" in builders]
+    skipped: list[str] = []
+
+    def measure(job: Job, check_budget: bool = True) -> None:
+        if check_budget and over_budget():
+            skipped.append(f"{job.name}@{job.num_envs}")
+            return
+        print(f"[bench_env] run {job.name} num_envs={job.num_envs} ...", flush=True)
+        timings, state = job.run(args.repeats)
+        row, name = rows[job.num_envs], job.name
+        row[f"{name}_env_sps"] = timings["env_sps"]
+        row[f"{name}_physics_sps"] = timings["env_sps"] * job.substeps
+        row[f"{name}_compile_s"] = timings["compile_s"]
+        row[f"{name}_reset_compile_s"] = timings["reset_compile_s"]
+        row[f"{name}_detail"] = timings
+        if f"{name}_settings" not in report:
+            report[f"{name}_settings"] = job.bench.describe(state)
+        print(f"[bench_env]   {timings['env_sps']:,.0f} env steps/s, "
+              f"{timings['env_sps'] * job.substeps:,.0f} physics steps/s, "
+              f"compile {timings['compile_s']:.1f} s ({timings['compile_mode']})", flush=True)
+        _free(state)
+        job.bench = None
+        write()
+
+    def new_job(n: int, name: str) -> Job:
+        print(f"[bench_env] lower {name} num_envs={n} ...", flush=True)
+        job = Job(name, n, builders[name](n), args.steps, args.seed)
+        job.lower()
+        return job
+
+    if args.compile_workers <= 1:
+        for n, name in order:
+            if over_budget():
+                skipped.append(f"{name}@{n}")
+                continue
+            job = new_job(n, name)
+            job.compile("sequential")
+            measure(job)
+    else:
+        # Compile times of the head-to-head pair at the first size are measured alone
+        # ("sequential"); every other job is compiled together in worker threads (XLA
+        # compiles release the GIL), and every timed run happens with no compile in flight.
+        first = [(n, v) for n, v in order if n == args.num_envs[0] and v in main_names]
+        rest = [job for job in order if job not in first]
+        for n, name in first:
+            job = new_job(n, name)
+            job.compile("sequential")
+            measure(job)
+        if rest and not over_budget():
+            jobs = [new_job(n, name) for n, name in rest]
+            mode = f"concurrent ({args.compile_workers} threads, {len(jobs)} jobs)"
+            t0 = time.perf_counter()
+            with ThreadPoolExecutor(args.compile_workers) as pool:
+                list(pool.map(lambda j: j.compile(mode), jobs))
+            report["concurrent_compile_wall_s"] = time.perf_counter() - t0
+            for job in jobs:  # already compiled: the runs are short, no budget check
+                measure(job, check_budget=False)
+        else:
+            skipped.extend(f"{v}@{n}" for n, v in rest)
+    report["skipped_over_time_budget"] = skipped
+    report["complete"] = not skipped
+    report["total_wall_s"] = time.perf_counter() - t_start
+    write()
+    print(f"[bench_env] wrote {args.out}", flush=True)
+    return report
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,35 @@
+#!/usr/bin/env bash
+# The one scripted GPU call of the env-throughput benchmark (experiments/bench_env.py).
+#
+# Runs on the device machine from the repository root (Python 3.12, JAX with CUDA, no internet,
+# no mujoco/brax/playground: those come as wheels in .whl/, made by
+# `bash ../shared/tools/device_wheels.sh <specs>`, see experiments/README.md). Call it with
+# carry [".whl"], e.g.
+#   GHOST_JAX_COMMIT=<short sha> bash experiments/gpu_env_bench.sh
+# It writes env_throughput.json (+ the log) into $OUT/ (what comes back) and a copy into
+# experiments/results/ (the JSON is rewritten after every measurement, so a cut run keeps what
+# it measured). Stages: ours and playground at 1024 compiled and timed alone (their compile
+# times are the uncontended ones); then the 7 other jobs compiled at once in 7 threads; then
+# timed one by one. BENCH_TIME_BUDGET (s, default 240): no compile stage starts after it;
+# BENCH_TIMEOUT (s, default 540) kills the benchmark, keeping the call under the 10 min cap.
+set -uo pipefail
+
+python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target "$PWD/.site" .whl/*.whl \
+  && export PYTHONPATH="$PWD/.site:$PWD" PYTHONUNBUFFERED=1 || exit 1
+export XLA_PYTHON_CLIENT_MEM_FRACTION="${XLA_PYTHON_CLIENT_MEM_FRACTION:-0.90}"
+
+OUT="${OUT:-$PWD/experiments/results}"
+mkdir -p "$OUT" experiments/results
+nvidia-smi -L
+python3 -c "import jax, mujoco; print('jax', jax.__version__, jax.devices(), 'mujoco', mujoco.__version__)"
+
+timeout -s INT "${BENCH_TIMEOUT:-540}" python3 -m experiments.bench_env \
+  --num-envs 1024 4096 8192 --steps 50 --repeats 5 --playground --playground-no-dr \
+  --compile-workers 7 --time-budget "${BENCH_TIME_BUDGET:-240}" \
+  --out "$OUT/env_throughput.json" 2>&1 | tee "$OUT/bench_env.log"
+rc=${PIPESTATUS[0]}
+
+if [ -f "$OUT/env_throughput.json" ] && ! [ "$OUT/env_throughput.json" -ef experiments/results/env_throughput.json ]; then
+  cp "$OUT/env_throughput.json" experiments/results/env_throughput.json
+fi
+exit "$rc"
