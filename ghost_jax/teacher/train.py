@@ -136,8 +136,9 @@ def make_train(cfg: TeacherConfig, env: TrackingEnv) -> Teacher:
                                 env.action_size)
     optimizer = make_optimizer(cfg.loss)
     norm_on = cfg.normalize_obs
-    v_reset = jax.vmap(TrackingEnv.reset, in_axes=(None, 0, None))
-    v_step = jax.vmap(TrackingEnv.step, in_axes=(None, 0, 0, None))
+    # Any env with TrackingEnv's interface works (ghost_jax.testing.ProbeEnv for tests).
+    v_reset = jax.vmap(lambda e, k, p: e.reset(k, p), in_axes=(None, 0, None))
+    v_step = jax.vmap(lambda e, s, a, p: e.step(s, a, p), in_axes=(None, 0, 0, None))
 
     def init(key: jax.Array, hyper: TeacherHyper, env: TrackingEnv) -> TrainState:
         key_net, key_env, key_state = jax.random.split(key, 3)
