@@ -28,6 +28,8 @@ class TrainTeacher:
     iterations_per_update: int = 10
     hidden: tuple[int, ...] = (512, 256, 128)
     num_bins: int = 20
+    cat: bool = False
+    """Constraints as Terminations (foot force, joint velocity, torque) as soft dones."""
     seed: int = 0
     checkpoint_every: int = 5
     minutes: float | None = None
@@ -60,7 +62,7 @@ def run_train(cmd: TrainTeacher) -> int:
         num_minibatches=num_minibatches, iterations_per_update=cmd.iterations_per_update,
         network=NetworkConfig(kind="mlp" if cmd.network == "dmoe" else cmd.network,
                               actor_hidden=cmd.hidden, critic_hidden=cmd.hidden),
-        num_bins=cmd.num_bins,
+        num_bins=cmd.num_bins, cat=cmd.cat,
     )
     cfg = loop.RunConfig(teacher=teacher, motions=cmd.motions, motion_fps=cmd.fps,
                          seed=cmd.seed, total_steps=cmd.steps,

@@ -79,6 +79,18 @@ class TerminationParams:
 
 
 @struct.dataclass
+class ConstraintParams:
+    """Limits of the CaT constraints (``EnvState.constraints``, positive = violated)."""
+
+    foot_force_factor: float = 1.5  # foot normal force <= factor x body weight
+    joint_velocity_limit: float = 20.0  # rad/s, every joint
+    torque_fraction: float = 1.0  # demanded PD torque <= fraction x actuator limit
+
+
+CONSTRAINT_NAMES = ("foot_force", "joint_velocity", "torque")
+
+
+@struct.dataclass
 class RandomizationParams:
     """Uniform ranges (lo, hi); used only where ``TrackingConfig.domain_randomization``."""
 
@@ -117,6 +129,7 @@ class TrackingParams:
     start_bin_probs: jax.Array
     reward: RewardParams = RewardParams()
     termination: TerminationParams = TerminationParams()
+    constraints: ConstraintParams = ConstraintParams()
     randomization: RandomizationParams = RandomizationParams()
     reset: ResetParams = ResetParams()
     obs_noise: dict = struct.field(

@@ -17,7 +17,7 @@ from flax import struct
 
 from ghost_jax import math as gmath
 from ghost_jax.envs import observations as O
-from ghost_jax.envs.config import TrackingConfig, TrackingParams
+from ghost_jax.envs.config import CONSTRAINT_NAMES, TrackingConfig, TrackingParams
 from ghost_jax.envs.obs_spec import ObsSpec
 from ghost_jax.envs.physics import (
     DomainSample,
@@ -82,6 +82,7 @@ class EnvState:
     episode_length: jax.Array
     step_clip: jax.Array  # () int32 clip of the step just taken (before any auto-reset)
     step_time: jax.Array  # () reference time of the step just taken, s
+    constraints: jax.Array  # (3,) CaT constraints of the step, > 0 = violated (CONSTRAINT_NAMES)
 
 
 @struct.dataclass
@@ -94,6 +95,9 @@ class TrackingEnv:
     default_joint_pos: jax.Array  # (J,) q0
     action_scale: jax.Array  # (J,) s in q* = q0 + s·a
     joint_range: jax.Array  # (J, 2)
+    kp: jax.Array  # (J,) nominal PD gains and actuator torque limits (for CaT)
+    kd: jax.Array
+    torque_limit: jax.Array
     cfg: TrackingConfig = struct.field(pytree_node=False)
     ids: PhysicsIds = struct.field(pytree_node=False)
     actor_spec: ObsSpec = struct.field(pytree_node=False)
@@ -192,6 +196,7 @@ class TrackingEnv:
             data=data, obs=obs, reward=zero, termination=zero, truncation=zero, done=zero,
             final_critic_obs=obs.critic, info=info, metrics=self._zero_metrics(),
             episode_return=zero, episode_length=zero, step_clip=clip, step_time=info.time,
+            constraints=jnp.zeros(len(CONSTRAINT_NAMES)),
         )
 
     # ------------------------------------------------------------------ step
@@ -216,7 +221,7 @@ class TrackingEnv:
         anchor = self.ids.anchor_index
         rel = relative_reference(robot, ref, anchor)
         errors = tracking_errors(robot, ref, rel, anchor)
-        _, undesired = contact_summary(self.ids, data)
+        foot_force, undesired = contact_summary(self.ids, data)
         terms = tracking_reward_terms(errors, params.reward)
         terms.update(
             penalty_terms(action, info.last_action, robot.joint_pos, self.joint_range,
@@ -255,6 +260,7 @@ class TrackingEnv:
             episode_return=state.episode_return + reward,
             episode_length=state.episode_length + 1.0,
             step_clip=info.clip, step_time=t,
+            constraints=self._constraints(params, data, ctrl, foot_force),
         )
         fresh = self.reset(k_reset, params)
         return self._auto_reset(stepped, fresh)
@@ -279,6 +285,23 @@ class TrackingEnv:
                 "episode/length": stepped.episode_length,
             },
         )
+
+    def _constraints(self, params: TrackingParams, data: mjx.Data, ctrl: jax.Array,
+                     foot_force: jax.Array) -> jax.Array:
+        """CaT constraints (3,), each normalised so that > 0 is a violation.
+
+        foot force / (factor·weight) - 1; max |q̇| / limit - 1; max demanded PD torque
+        |kp (q* - q) - kd q̇| / (fraction·τmax) - 1.
+        """
+        c = params.constraints
+        q, qd = data.qpos[self.ids.qpos_adr], data.qvel[self.ids.dof_adr]
+        torque = jnp.abs(self.kp * (ctrl - q) - self.kd * qd) / (c.torque_fraction *
+                                                                 self.torque_limit)
+        return jnp.stack([
+            jnp.max(foot_force) / (c.foot_force_factor * self.body_weight) - 1.0,
+            jnp.max(jnp.abs(qd)) / c.joint_velocity_limit - 1.0,
+            jnp.max(torque) - 1.0,
+        ])
 
     def _model(self, domain: DomainSample) -> mjx.Model:
         if not self.cfg.domain_randomization:
@@ -365,6 +388,9 @@ def make_tracking_env(
         default_joint_pos=jnp.asarray(spec.default_joint_pos, jnp.float32),
         action_scale=jnp.asarray(spec.action_scale, jnp.float32),
         joint_range=jnp.asarray(spec.joint_range, jnp.float32),
+        kp=jnp.asarray(spec.kp, jnp.float32),
+        kd=jnp.asarray(spec.kd, jnp.float32),
+        torque_limit=jnp.asarray(spec.torque_limit, jnp.float32),
         cfg=cfg,
         ids=ids,
         actor_spec=O.actor_spec(cfg, spec.num_joints),

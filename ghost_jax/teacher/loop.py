@@ -99,8 +99,8 @@ def build_env(cfg: RunConfig, motions: tuple[str, ...] | None = None) -> Trackin
 def _saved(state: TrainState) -> dict:
     """The parts of the train state a checkpoint keeps (env states are re-sampled)."""
     return {"ppo": state.ppo, "actor_norm": state.actor_norm, "critic_norm": state.critic_norm,
-            "sampler": state.sampler, "env_params": state.env_params, "key": state.key,
-            "iteration": state.iteration}
+            "sampler": state.sampler, "env_params": state.env_params, "cat": state.cat,
+            "key": state.key, "iteration": state.iteration}
 
 
 def restore_latest(ckpt_dir: Path, template: TrainState) -> TrainState | None:

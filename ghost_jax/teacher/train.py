@@ -37,6 +37,7 @@ from ghost_jax.rl.ppo_loss import (
 )
 from ghost_jax.rl.types import Transition, make_ppo_batch
 from ghost_jax.teacher import adaptive_sampling as sampling
+from ghost_jax.teacher import cat as cat_lib
 
 NormState = running_statistics.RunningStatisticsState
 
@@ -54,6 +55,8 @@ class TeacherConfig:
       loss: static PPO switches.
       num_bins: start bins per clip for causal adaptive sampling (1 disables it).
       normalize_obs: running mean/std normalisation of actor and critic observations.
+      cat: Constraints as Terminations on the env's ``constraints`` (foot force, joint
+        velocity, torque): reward scaled by (1 - δ) and δ used as a soft done in GAE.
     """
 
     num_envs: int = 4096
@@ -65,6 +68,7 @@ class TeacherConfig:
     loss: PPOLossConfig = PPOLossConfig()
     num_bins: int = 20
     normalize_obs: bool = True
+    cat: bool = False
 
     @property
     def steps_per_iteration(self) -> int:
@@ -77,6 +81,11 @@ class TeacherHyper:
 
     ppo: PPOHyper = PPOHyper()
     sampler: sampling.SamplerParams = sampling.SamplerParams()
+    # CaT: p_max of each constraint ramps linearly from 0 to cat_p_final over cat_ramp_steps
+    # env steps (LaCoLoco: 0.1 over 30k steps of a 4096-env batch, here counted per env).
+    cat_p_final: tuple[float, float, float] = (0.1, 0.1, 0.1)
+    cat_ramp_steps: float = 30_000.0
+    cat_tau: float = 0.95
 
 
 @struct.dataclass
@@ -87,6 +96,7 @@ class TrainState:
     sampler: sampling.SamplerState
     env_params: TrackingParams
     env_state: EnvState  # (N,) batched
+    cat: cat_lib.CaTState
     key: jax.Array
     iteration: jax.Array  # () int32
 
@@ -154,6 +164,7 @@ def make_train(cfg: TeacherConfig, env: TrackingEnv) -> Teacher:
             sampler=sampler,
             env_params=env_params,
             env_state=env_state,
+            cat=cat_lib.init_cat(3),
             key=key_state,
             iteration=jnp.int32(0),
         )
@@ -166,35 +177,45 @@ def make_train(cfg: TeacherConfig, env: TrackingEnv) -> Teacher:
         mean, _ = network.actor_apply(params, _normalize(actor_norm, obs, norm_on))
         return mean
 
-    def rollout(state: TrainState, env: TrackingEnv):
-        """``rollout_steps`` env steps: (env_state, Transition (T, N), metrics, ends, key)."""
+    def rollout(state: TrainState, hyper: TeacherHyper, env: TrackingEnv):
+        """``rollout_steps`` env steps: (env_state, cat, Transition (T, N), metrics, ends, key)."""
         params = state.ppo.params
+        # Per-env steps so far, for the CaT schedule.
+        steps_done = (state.iteration * cfg.rollout_steps).astype(jnp.float32)
 
         def one_step(carry, key):
-            env_state = carry
+            env_state, cat_state = carry
             obs = _normalize(state.actor_norm, env_state.obs.actor, norm_on)
             critic_obs = _normalize(state.critic_norm, env_state.obs.critic, norm_on)
             out = act(network, params, key, obs)
             nxt = v_step(env, env_state, out.action, state.env_params)
             final = _normalize(state.critic_norm, nxt.final_critic_obs, norm_on)
+            reward, soft_done = nxt.reward, jnp.zeros_like(nxt.reward)
+            if cfg.cat:
+                p_max = cat_lib.p_max_schedule(steps_done, jnp.asarray(hyper.cat_p_final),
+                                               hyper.cat_ramp_steps)
+                cat_state, soft_done = cat_lib.cat_update(cat_state, nxt.constraints, p_max,
+                                                          hyper.cat_tau)
+                reward = cat_lib.cat_reward(reward, soft_done)
             tr = Transition(
                 obs=env_state.obs.actor, critic_obs=env_state.obs.critic, action=out.action,
                 log_prob=out.log_prob, action_mean=out.mean, action_log_std=out.log_std,
                 value=network.critic_apply(params, critic_obs),
                 next_value=network.critic_apply(params, final),
-                reward=nxt.reward, termination=nxt.termination, truncation=nxt.truncation,
-                soft_done=jnp.zeros_like(nxt.reward),
+                reward=reward, termination=nxt.termination, truncation=nxt.truncation,
+                soft_done=soft_done,
             )
             ends = dict(done=nxt.done, termination=nxt.termination, clip=nxt.step_clip,
                         time=nxt.step_time)
-            return nxt, (tr, nxt.metrics, ends)
+            return (nxt, cat_state), (tr, nxt.metrics, ends)
 
         keys = jax.random.split(state.key, cfg.rollout_steps + 1)
-        env_state, (traj, metrics, ends) = jax.lax.scan(one_step, state.env_state, keys[1:])
-        return env_state, traj, metrics, ends, keys[0]
+        (env_state, cat_state), (traj, metrics, ends) = jax.lax.scan(
+            one_step, (state.env_state, state.cat), keys[1:])
+        return env_state, cat_state, traj, metrics, ends, keys[0]
 
     def iteration(state: TrainState, hyper: TeacherHyper, env: TrackingEnv):
-        env_state, traj, env_metrics, ends, key = rollout(state, env)
+        env_state, cat_state, traj, env_metrics, ends, key = rollout(state, hyper, env)
         adv, ret = compute_gae(traj.reward, traj.value, traj.next_value, traj.termination,
                                traj.soft_done, traj.truncation, hyper.ppo.gamma, hyper.ppo.lam)
         # Observations are normalised with the statistics the rollout acted with.
@@ -229,8 +250,11 @@ def make_train(cfg: TeacherConfig, env: TrackingEnv) -> Teacher:
             start_clip_probs=sampling.clip_probs(sampler, hyper.sampler),
             start_bin_probs=sampler.weights)
         new_state = TrainState(ppo_state, actor_norm, critic_norm, sampler, env_params,
-                               env_state, key, state.iteration + 1)
+                               env_state, cat_state, key, state.iteration + 1)
         metrics = _iteration_metrics(env_metrics, ends, sgd_metrics, sampler, traj)
+        if cfg.cat:
+            metrics["cat/mean_delta"] = jnp.mean(traj.soft_done)
+            metrics["cat/max_delta"] = jnp.max(traj.soft_done)
         return new_state, metrics
 
     def update(state: TrainState, hyper: TeacherHyper, env: TrackingEnv):
