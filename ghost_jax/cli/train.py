@@ -28,6 +28,8 @@ class TrainTeacher:
     iterations_per_update: int = 10
     hidden: tuple[int, ...] = (512, 256, 128)
     num_bins: int = 20
+    devices: int = 1
+    """Data-parallel over this many local devices (envs split, parameters replicated)."""
     cat: bool = False
     """Constraints as Terminations (foot force, joint velocity, torque) as soft dones."""
     seed: int = 0
@@ -66,7 +68,8 @@ def run_train(cmd: TrainTeacher) -> int:
     )
     cfg = loop.RunConfig(teacher=teacher, motions=cmd.motions, motion_fps=cmd.fps,
                          seed=cmd.seed, total_steps=cmd.steps,
-                         checkpoint_every=cmd.checkpoint_every, max_minutes=cmd.minutes)
+                         checkpoint_every=cmd.checkpoint_every, max_minutes=cmd.minutes,
+                         devices=cmd.devices)
     if cmd.network == "dmoe":
         cfg = _with_dmoe(cfg)
     loop.train(cfg, cmd.out, resume=cmd.resume)

@@ -56,6 +56,7 @@ class RunConfig:
     checkpoint_every: int = 5  # updates
     keep: int = 3
     max_minutes: float | None = None  # wall-clock budget of this call (checkpoint, then stop)
+    devices: int = 1  # data-parallel over this many local devices (teacher/parallel.py)
 
     def num_updates(self) -> int:
         per_update = self.teacher.steps_per_iteration * self.teacher.iterations_per_update
@@ -133,7 +134,8 @@ def train(cfg: RunConfig, run_dir: Path, resume: bool = False, log=print) -> Tra
     config_path = run_dir / "config.json"
     if resume and config_path.exists():
         cfg = dataclasses.replace(run_config_from_dict(json.loads(config_path.read_text())),
-                                  total_steps=cfg.total_steps, max_minutes=cfg.max_minutes)
+                                  total_steps=cfg.total_steps, max_minutes=cfg.max_minutes,
+                                  devices=cfg.devices)
     env = build_env(cfg)
     teacher = make_train(cfg.teacher, env)
     cfg = dataclasses.replace(cfg, teacher=teacher.cfg)
@@ -147,6 +149,10 @@ def train(cfg: RunConfig, run_dir: Path, resume: bool = False, log=print) -> Tra
         if restored is not None:
             state = restored
             log(f"resumed from iteration {int(state.iteration)}")
+    if cfg.devices > 1:
+        from ghost_jax.teacher.parallel import make_mesh, shard_train_state
+
+        state = shard_train_state(state, make_mesh(cfg.devices))
     update = jax.jit(teacher.update, donate_argnums=(0,))
     per_update = cfg.teacher.iterations_per_update
     first = int(state.iteration) // per_update

@@ -1,0 +1,38 @@
+"""Data-parallel training over local devices with ``jax.sharding``.
+
+Environments (the leading axis of every ``env_state`` leaf) are split over a 1-D mesh axis
+``"data"``; parameters, optimiser and normaliser states are replicated. The compiled update is
+then one SPMD program: rollouts run where their envs live, and the global-batch loss (a mean
+over all envs' samples) makes XLA average the gradients across devices, so N devices compute
+the same update as one device with the same global batch. Under ``jax.distributed`` the same
+code spans hosts (``jax.devices()`` then lists every host's devices).
+"""
+
+from __future__ import annotations
+
+import jax
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+from ghost_jax.teacher.train import TrainState
+
+DATA_AXIS = "data"
+
+
+def make_mesh(num_devices: int) -> Mesh:
+    """A 1-D mesh over the first ``num_devices`` devices."""
+    available = jax.devices()
+    if num_devices > len(available):
+        raise ValueError(f"--devices {num_devices}: only {len(available)} device(s) visible")
+    return Mesh(available[:num_devices], (DATA_AXIS,))
+
+
+def shard_train_state(state: TrainState, mesh: Mesh) -> TrainState:
+    """Place ``state`` on ``mesh``: envs split along ``"data"``, everything else replicated."""
+    num_envs = jax.tree.leaves(state.env_state)[0].shape[0]
+    if num_envs % mesh.size:
+        raise ValueError(f"num_envs {num_envs} must be a multiple of the {mesh.size} devices")
+    replicated = NamedSharding(mesh, PartitionSpec())
+    split = NamedSharding(mesh, PartitionSpec(DATA_AXIS))
+    shardings = jax.tree.map(lambda _: replicated, state)
+    shardings = shardings.replace(env_state=jax.tree.map(lambda _: split, state.env_state))
+    return jax.device_put(state, shardings)
