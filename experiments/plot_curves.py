@@ -1,0 +1,45 @@
+"""Plot teacher learning curves (failure rate and E_mpkpe vs wall-clock) from result JSONs.
+
+Usage: python -m experiments.plot_curves experiments/results/teacher_*.json --out PNG
+Each JSON is a record written by a GPU teacher run (its "curve" list of per-update rows).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("records", nargs="+", type=Path)
+    parser.add_argument("--out", type=Path, default=Path("experiments/results/teacher_curves.png"))
+    args = parser.parse_args(argv)
+    fig, (ax_fail, ax_err) = plt.subplots(1, 2, figsize=(10, 3.8))
+    for path in args.records:
+        rec = json.loads(path.read_text())
+        curve = rec["curve"]
+        minutes = [r["wall_s"] / 60 for r in curve]
+        label = f"{rec['network']} {path.stem} ({rec['device']})"
+        ax_fail.plot(minutes, [1 - r["episode/failure_rate"] for r in curve], label=label)
+        ax_err.plot(minutes, [r["env/error/mpkpe"] for r in curve], label=label)
+    ax_fail.set(xlabel="wall-clock (min, compile included)", ylabel="1 - episode failure rate",
+                ylim=(0, 1.02), title="training episodes not failing")
+    ax_err.set(xlabel="wall-clock (min, compile included)", ylabel="E_mpkpe (m)",
+               title="mean tracked-body error (training)")
+    ax_fail.legend(fontsize=7)
+    fig.tight_layout()
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(args.out, dpi=120)
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
