@@ -4,10 +4,16 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import jax
 import pytest
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 SHARED = REPO_ROOT.parent / "shared"
+
+# Tests that build the same program twice (train, then resume) compile it once: XLA's
+# persistent cache keeps every executable that took over a second to compile.
+jax.config.update("jax_compilation_cache_dir", str(REPO_ROOT / ".pytest_cache" / "xla"))
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
 
 
 def _require(path: Path, what: str) -> Path:
