@@ -13,7 +13,7 @@ from typing import Annotated
 
 import tyro
 
-from ghost_jax.cli import motion, train
+from ghost_jax.cli import export, motion, train
 from ghost_jax.motion.clip import MotionFormatError
 from ghost_jax.robots.spec import RobotSpecError
 
@@ -25,7 +25,8 @@ class Motion:
     cmd: Annotated[motion.MotionCommand, tyro.conf.arg(name="")]
 
 
-SUBCOMMANDS = {"motion": Motion, "eval": train.Eval}
+SUBCOMMANDS = {"motion": Motion, "eval": train.Eval, "export": export.Export,
+               "play": export.Play}
 # Groups whose members each have their own dataclass: NAME MEMBER [ARGS...].
 GROUPS = {"train": {"teacher": (train.TrainTeacher, train.run_train)}}
 # Benchmarks live in experiments/ (not in the package); their own parsers take the arguments.
@@ -42,12 +43,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if argv[:1] and argv[0] in GROUPS:
             return _group(argv[0], argv[1:])
+        if argv[:1] == ["eval"] and export.wants_mujoco(argv[1:]):
+            return export.run_eval_argv(argv[1:])  # sim-to-sim in CPU MuJoCo
         cmd = tyro.extras.subcommand_cli_from_dict(
             SUBCOMMANDS, args=argv, prog="ghost-jax",
             config=(tyro.conf.OmitSubcommandPrefixes,),
         )
         if isinstance(cmd, Motion):
             return motion.run(cmd.cmd)
+        if isinstance(cmd, export.Export | export.Play):
+            return export.run(cmd)
         return train.run_eval(cmd)
     except USER_ERRORS as err:
         text = str(err).strip()

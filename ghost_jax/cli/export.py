@@ -1,0 +1,203 @@
+"""``ghost-jax export RUN_DIR [OUT]``, ``ghost-jax play POLICY --motion CLIP`` and
+``ghost-jax eval POLICY_OR_RUN --sim mujoco`` (sim-to-sim evaluation in CPU MuJoCo)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+import tempfile
+from pathlib import Path
+from typing import Annotated, Literal
+
+import tyro
+
+
+@dataclasses.dataclass(frozen=True)
+class Export:
+    """Export a run's newest checkpoint as one self-describing policy .npz."""
+
+    run_dir: Annotated[Path, tyro.conf.Positional]
+    out: Annotated[Path | None, tyro.conf.Positional] = None
+    """Output file (default: RUN_DIR/policy.npz)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Play:
+    """Play an exported policy (or a run directory) on one clip in CPU MuJoCo."""
+
+    policy: Annotated[Path, tyro.conf.Positional]
+    """policy.npz, or a run directory (exported on the fly)."""
+    motion: str = "stand"
+    """A built-in clip name or a motion file."""
+    video: Path | None = None
+    """Write an mp4 (or .gif) with the reference as a translucent ghost."""
+    viewer: bool = False
+    """Open MuJoCo's interactive passive viewer (needs a display)."""
+    fps: float | None = None
+    """Video frame rate (default: the control rate)."""
+    steps: int | None = None
+    """Control steps to play (default: the clip's length)."""
+    fast_render: bool = False
+    """No shadows or reflections (much faster with software OpenGL)."""
+    ghost_offset: tuple[float, float, float] = (0.0, 1.0, 0.0)
+    """Where the reference ghost stands relative to the reference, m (0 0 0: overlaid)."""
+    width: int = 640
+    height: int = 480
+
+
+@dataclasses.dataclass(frozen=True)
+class SimEval:
+    """Evaluate an exported policy (or a run directory) on clips in CPU MuJoCo (sim-to-sim)."""
+
+    policy_or_run: Annotated[Path, tyro.conf.Positional]
+    motions: tuple[str, ...] = ()
+    """Built-in clip names or motion files; empty: the run's motions / the built-in set."""
+    sim: Literal["mujoco"] = "mujoco"
+    json: bool = False
+    """Print the result as JSON."""
+    out: Path | None = None
+    """Report folder (sim2sim.json + sim2sim.png); default: next to the policy."""
+    push_interval: float | None = None
+    """Seconds between random root velocity kicks (off by default)."""
+    friction_scale: float = 1.0
+    mass_scale: float = 1.0
+    obs_noise: float = 0.0
+    """Observation noise as a multiple of the training noise."""
+    action_latency: int = 0
+    """Control steps of action delay."""
+    seed: int = 0
+
+
+def resolve_policy(policy_or_run: Path):
+    """A loaded ``PolicyFile`` from a .npz, or from a run directory (exported to a temp file)."""
+    from ghost_jax.export import export_policy, load_policy_file
+
+    path = Path(policy_or_run)
+    if path.is_dir():
+        out = Path(tempfile.mkdtemp(prefix="ghost_jax_export_")) / "policy.npz"
+        export_policy(path, out)
+        return load_policy_file(out)
+    return load_policy_file(path)
+
+
+def _motions(pf, motions: tuple[str, ...]) -> tuple[str, ...]:
+    """Explicit motions, else the run's (recorded at export), else () = built-in set."""
+    if motions:
+        return motions
+    stored = tuple(m for m in pf.source.get("motions", ()) if m != "builtin")
+    return stored
+
+
+def run_export(cmd: Export) -> int:
+    from ghost_jax.export import export_policy
+
+    out = cmd.out if cmd.out is not None else cmd.run_dir / "policy.npz"
+    pf = export_policy(cmd.run_dir, out)
+    print(f"wrote {out}: {pf.network['kind']} actor, obs {pf.obs_size}, {pf.action_size} "
+          f"joints, iteration {pf.source.get('iteration')}")
+    return 0
+
+
+def run_play(cmd: Play) -> int:
+    from ghost_jax.eval import mujoco_sim
+    from ghost_jax.robots import load_robot
+
+    pf = resolve_policy(cmd.policy)
+    clips = mujoco_sim.load_clips((cmd.motion,), load_robot(pf.robot))
+    runner = mujoco_sim.MujocoRunner(pf, mujoco_sim.motion_library(clips, pf.robot))
+    from ghost_jax.eval.video import NoGLBackend, record, view
+
+    rec = None
+    try:
+        if cmd.viewer:
+            view(runner, 0, cmd.steps, ghost_offset=cmd.ghost_offset)
+        if cmd.video is not None:
+            path, frames, rec = record(runner, 0, cmd.video, cmd.steps, cmd.fps, cmd.width,
+                                       cmd.height, cmd.ghost_offset, fast=cmd.fast_render)
+            print(f"wrote {path} ({frames} frames)")
+    except NoGLBackend as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    if rec is None and cmd.viewer:
+        return 0
+    if rec is None:
+        rec = runner.rollout(0, cmd.steps, stop_on_done=cmd.steps is None)
+    steps = len(rec["done"])
+    term = rec["termination"] > 0
+    first = int(term.argmax()) + 1 if term.any() else None
+    print(f"{clips[0].name}: {steps} steps, E_mpkpe {rec['error/mpkpe'].mean():.3f} m, "
+          f"E_mpjpe {rec['error/mpjpe'].mean():.3f} rad, "
+          + (f"terminated at step {first} ({rec['cause']})" if first else "no termination"))
+    return 0
+
+
+def run_sim_eval(cmd: SimEval) -> int:
+    from ghost_jax.eval import mujoco_sim
+    from ghost_jax.eval.report import write_report
+    from ghost_jax.robots import load_robot
+
+    pf = resolve_policy(cmd.policy_or_run)
+    perturb = mujoco_sim.Perturbation(
+        push_interval=cmd.push_interval, friction_scale=cmd.friction_scale,
+        mass_scale=cmd.mass_scale, obs_noise=cmd.obs_noise, action_latency=cmd.action_latency,
+        seed=cmd.seed)
+    clips = mujoco_sim.load_clips(_motions(pf, cmd.motions), load_robot(pf.robot))
+    result = mujoco_sim.evaluate_mujoco(pf, clips, perturb)
+    src = Path(cmd.policy_or_run)
+    mjx = _mjx_overall(src, result)
+    if mjx is not None:
+        result["mjx_overall"] = mjx
+    out = cmd.out if cmd.out is not None else (src if src.is_dir() else src.parent)
+    files = write_report(result, out)
+    if cmd.json:
+        print(json.dumps({k: v for k, v in result.items() if k != "series"}, indent=1))
+        return 0
+    o = result["overall"]
+    for name, r in result["clips"].items():
+        cause = result["series"][name]["cause"]
+        print(f"{name:32s} success {r['success']:.0f}  E_mpjpe {r['e_mpjpe']:.3f} rad  "
+              f"E_mpkpe {r['e_mpkpe']:.3f} m  ({r['steps']} steps"
+              + (f", {cause.split('/')[-1]})" if cause else ")"))
+    print(f"overall (MuJoCo): success {o['success']:.3f}  E_mpjpe {o['e_mpjpe']:.3f} rad  "
+          f"E_mpkpe {o['e_mpkpe']:.3f} m  ({files['json']}, {files['png']})")
+    if mjx is not None:
+        print(f"overall (MJX, eval.json): success {mjx['success']:.3f}  "
+              f"E_mpjpe {mjx['e_mpjpe']:.3f} rad  E_mpkpe {mjx['e_mpkpe']:.3f} m")
+    return 0
+
+
+def _mjx_overall(src: Path, result: dict) -> dict | None:
+    """The MJX ``eval.json`` overall of a run directory, when it covers the same clips."""
+    path = src / "eval.json" if src.is_dir() else None
+    if path is None or not path.is_file():
+        return None
+    try:
+        mjx = json.loads(path.read_text())
+    except json.JSONDecodeError:
+        return None
+    same = set(mjx.get("clips", {})) == set(result["clips"])
+    return mjx.get("overall") if same and not result["perturbed"] else None
+
+
+def wants_mujoco(argv: list[str]) -> bool:
+    """``eval`` arguments that ask for ``--sim mujoco`` (or ``--sim=mujoco``)."""
+    for i, a in enumerate(argv):
+        if a == "--sim" and i + 1 < len(argv):
+            return argv[i + 1] == "mujoco"
+        if a.startswith("--sim="):
+            return a.split("=", 1)[1] == "mujoco"
+    return False
+
+
+def run_eval_argv(argv: list[str]) -> int:
+    """``ghost-jax eval ... --sim mujoco``: parse ``SimEval`` and run it."""
+    return run_sim_eval(tyro.cli(SimEval, args=argv, prog="ghost-jax eval"))
+
+
+def run(cmd: Export | Play | SimEval) -> int:
+    if isinstance(cmd, Export):
+        return run_export(cmd)
+    if isinstance(cmd, Play):
+        return run_play(cmd)
+    return run_sim_eval(cmd)
