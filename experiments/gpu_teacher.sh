@@ -15,7 +15,14 @@ cmd=(python3 -m ghost_jax.cli.main train teacher --out "$RUN" --motions "$CLIP" 
      --iterations-per-update 10 --checkpoint-every 10)
 echo "${cmd[*]}"
 "${cmd[@]}" 2>&1 | grep -v "Failed to import" | tail -20
-cp "$RUN/metrics.csv" "$RUN/eval.json" "$RUN/config.json" "$OUT/" 2>/dev/null
+cp "$RUN/metrics.csv" "$RUN/eval.json" "$OUT/" 2>/dev/null
+# Sim-to-sim: export, evaluate in CPU MuJoCo on the same clip, render a video beside the ghost.
+python3 -m ghost_jax.cli.main export "$RUN" "$OUT/policy.npz" 2>&1 | grep -v "Failed to import" | tail -2
+python3 -m ghost_jax.cli.main eval "$OUT/policy.npz" --sim mujoco --motions "$CLIP" --json \
+  --out "$RUN/sim2sim" > "$RUN/mujoco_eval.json" 2>"$RUN/mujoco_eval.err"; tail -3 "$RUN/mujoco_eval.err"
+cp "$RUN/sim2sim/sim2sim.png" "$OUT/" 2>/dev/null
+MUJOCO_GL=egl timeout 120 python3 -m ghost_jax.cli.main play "$OUT/policy.npz" --motion "$CLIP" \
+  --video "$OUT/teacher_single_clip.mp4" --fast-render 2>&1 | grep -v "Failed to import" | tail -2
 python3 - "$RUN" "$OUT" "${cmd[*]}" <<'PY'
 import csv, datetime, json, os, subprocess, sys
 run, out, command = sys.argv[1:]
@@ -35,6 +42,17 @@ rec = {
                                          "train/reward", "env/error/mpkpe")} for r in rows],
 }
 json.dump(rec, open(f"{out}/teacher_single_clip.json", "w"), indent=1)
+try:
+    mj = json.loads(open(f"{run}/mujoco_eval.json").read())
+    pick = lambda o: {k: o[k] for k in ("success", "e_mpjpe", "e_mpkpe")}
+    s2s = {"device": rec["device"], "date": rec["date"], "commit": rec["commit"],
+           "policy": f"{run} (teacher, {rec['network']}, {rec['env_steps']} env steps)",
+           "clips": list(ev["clips"]), "mjx": pick(ev["overall"]), "mujoco": pick(mj["overall"]),
+           "mujoco_clips": mj["clips"]}
+    json.dump(s2s, open(f"{out}/sim2sim.json", "w"), indent=1)
+    print("sim2sim", json.dumps({"mjx": s2s["mjx"], "mujoco": s2s["mujoco"]}))
+except Exception as err:  # the teacher record stands on its own
+    print("no sim2sim record:", err)
 print(json.dumps({k: rec[k] for k in ("device", "train_minutes", "env_steps", "success",
                                         "e_mpjpe", "e_mpkpe", "steps_per_s_last")}))
 PY
