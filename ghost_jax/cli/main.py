@@ -30,7 +30,7 @@ SUBCOMMANDS = {"motion": Motion, "eval": train.Eval, "export": export.Export,
 # Groups whose members each have their own dataclass: NAME MEMBER [ARGS...].
 GROUPS = {"train": {"teacher": (train.TrainTeacher, train.run_train)}}
 # Benchmarks live in experiments/ (not in the package); their own parsers take the arguments.
-BENCHMARKS = {"env": "experiments.bench_env"}
+BENCHMARKS = {"env": "experiments.bench_env", "ppo": "experiments.bench_ppo"}
 
 USER_ERRORS = (MotionFormatError, RobotSpecError, FileNotFoundError, ValueError, KeyError)
 
@@ -38,6 +38,10 @@ USER_ERRORS = (MotionFormatError, RobotSpecError, FileNotFoundError, ValueError,
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the process exit code."""
     argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] != ["motion"]:
+        # Import MJX through the module that silences its "Failed to import warp" print, so
+        # stdout stays clean (JSON output); the motion tools do not need MJX at all.
+        import ghost_jax.envs.physics  # noqa: F401
     if argv[:1] == ["bench"]:
         return _bench(argv[1:])
     try:
