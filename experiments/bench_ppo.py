@@ -1,0 +1,596 @@
+"""End-to-end PPO training throughput: our teacher against brax's PPO on the same env.
+
+Both learners train on our G1 tracking env (``ghost_jax.envs.tracking``, default
+``TrackingConfig``, i.e. with domain randomisation, and the built-in clip set, built as
+``ghost_jax.teacher.loop.build_env`` builds it) with the same network sizes (actor and critic
+MLPs 512-256-128, ELU) and the same PPO iteration: N envs × 24 steps of rollout, then 5 epochs
+× 4 minibatches of SGD. Brax sees the env through ``experiments/brax_adapter.py``
+(``wrap_env=False``: our env batches via brax's ``VmapWrapper`` and auto-resets itself).
+
+Per (learner, network, N) the benchmark reports
+
+* ``steps_per_s``: env steps per second of training, k · N · 24 / the median wall time of one
+  steady-state compiled call of k PPO iterations (``--iterations`` k). Ours: ``jit(
+  teacher.update)`` with ``iterations_per_update=k``, timed with ``block_until_ready`` over
+  ``--repeats`` calls after the first. Brax: ``ppo.train`` with ``num_evals = repeats + 2``
+  and ``run_evals=False``. That gives ``repeats + 1`` training epochs of k training steps
+  (one step = one PPO iteration of N·24 env steps). Each epoch's wall time comes from the
+  ``training/walltime`` that brax's ``progress_fn`` reports, and the first epoch is left
+  out. No evaluation runs inside the timed part.
+* ``compile_s``: the first-call overhead, measured the same way for both: wall time of the
+  first call (trace, compile and run) minus the median steady-state call. For ours, the
+  detail also gives AOT lower and XLA-compile times.
+* ``setup_s``: everything before the first training call (env reset, network init; for brax
+  also the evaluator's reset compile, which ``train()`` always does).
+
+``--compile-workers K`` (K > 1): ours and brax with the MLP at the first size are compiled
+and timed alone. Every other row of ours is then lowered and XLA-compiled at once in K
+threads, and afterwards timed one by one with no compile in flight. Those rows' ``compile_s``
+is contended, and ``compile_mode`` says so. Brax at the other sizes runs alone last, because
+``ppo.train`` compiles inside.
+
+Rows: ours with the MLP, MoE and ΔMoE actors (``--networks``) and brax with the MLP. The
+report gives ``ratio_mlp`` = ours/brax steps/s at each N, and each MoE kind's steps/s
+relative to our MLP. Results go to ``experiments/results/ppo_throughput.json`` (``--out``),
+rewritten after every row.
+
+    python -m experiments.bench_ppo --num-envs 4096 1024 --iterations 5 --repeats 3 \\
+        --compile-workers 5
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import datetime as _dt
+import functools
+import gc
+import importlib.metadata as _md
+import itertools
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import time
+from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import jax
+import numpy as np
+
+DEFAULT_OUT = Path(__file__).resolve().parent / "results" / "ppo_throughput.json"
+NETWORKS = ("mlp", "moe", "dmoe")
+HIDDEN = (512, 256, 128)
+
+
+# --------------------------------------------------------------------------- helpers
+def _git_commit() -> str | None:
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True,
+            cwd=Path(__file__).resolve().parent, timeout=10,
+        )
+        return out.stdout.strip() or None
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+def _version(dist: str) -> str | None:
+    try:
+        return _md.version(dist)
+    except _md.PackageNotFoundError:
+        return None
+
+
+def _free() -> None:
+    """Drop compiled programs and unreferenced buffers between rows (no explicit delete: an
+    output buffer may be shared with the env, which every row reuses)."""
+    jax.clear_caches()
+    gc.collect()
+
+
+def ensure_brax_jax_compat() -> bool:
+    """Give jax ``device_put_replicated`` back where it was removed; True if patched.
+
+    brax 0.14.2's ``ppo.train`` calls ``jax.device_put_replicated`` once, to put the initial
+    training state on the devices of its ``pmap``; newer jax (0.10) removed it. The stand-in
+    stacks one copy per device along a new leading axis sharded over those devices, which is
+    what a ``pmap`` takes.
+    """
+    if hasattr(jax, "device_put_replicated"):
+        return False
+
+    def device_put_replicated(x: Any, devices: Sequence[Any]) -> Any:
+        mesh = jax.sharding.Mesh(np.array(devices), ("i",))
+        sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("i"))
+        return jax.tree.map(
+            lambda a: jax.device_put(np.stack([np.asarray(a)] * len(devices)), sharding), x)
+
+    jax.device_put_replicated = device_put_replicated  # type: ignore[attr-defined]
+    return True
+
+
+# --------------------------------------------------------------------------- env
+def build_env() -> Any:
+    """Our tracking env exactly as ``ghost-jax train teacher`` builds it by default."""
+    from ghost_jax.teacher.loop import RunConfig
+    from ghost_jax.teacher.loop import build_env as _build
+    from ghost_jax.teacher.train import TeacherConfig
+
+    return _build(RunConfig(teacher=TeacherConfig()))
+
+
+def env_settings(env: Any) -> dict[str, Any]:
+    """What the benchmarked env is."""
+    return {
+        "env": "ghost_jax.envs.tracking.TrackingEnv (G1 motion tracking, built-in clips)",
+        "domain_randomization": bool(env.cfg.domain_randomization),
+        "episode_steps": int(env.cfg.episode_steps),
+        "num_clips": int(env.lib.num_clips),
+        "substeps": int(env.substeps),
+        "control_dt": float(env.cfg.control_dt),
+        "action_size": int(env.action_size),
+        "actor_obs": int(env.actor_spec.size),
+        "critic_obs": int(env.critic_spec.size),
+    }
+
+
+# --------------------------------------------------------------------------- ours
+def ours_teacher_config(env: Any, network: str, num_envs: int, iterations: int) -> Any:
+    """Our ``TeacherConfig`` (defaults: 24 steps, 5 epochs × 4 minibatches) for one row."""
+    from ghost_jax.nets.actor_critic import NetworkConfig
+    from ghost_jax.teacher.train import TeacherConfig, dmoe_groups
+
+    extra = {"condition_groups": dmoe_groups(env)} if network == "dmoe" else {}
+    net = NetworkConfig(kind=network, actor_hidden=HIDDEN, critic_hidden=HIDDEN,
+                        activation="elu", **extra)
+    return TeacherConfig(num_envs=num_envs, iterations_per_update=iterations, network=net)
+
+
+class OursJob:
+    """One row of ours: lowered (main thread), compiled (may be a worker thread), timed.
+
+    ``teacher.init`` and ``jit(teacher.update, donate_argnums=0)`` (k iterations per call)
+    are AOT-lowered against the init's output shapes, so every stage but the timed runs can
+    happen before any device work.
+    """
+
+    def __init__(self, env: Any, network: str, num_envs: int, iterations: int,
+                 seed: int) -> None:
+        from ghost_jax.teacher.train import TeacherHyper, make_train
+
+        self.env, self.network, self.num_envs, self.iterations = env, network, num_envs, iterations
+        self.cfg = ours_teacher_config(env, network, num_envs, iterations)
+        self.teacher = make_train(self.cfg, env)
+        self.hyper = TeacherHyper()
+        self.key = jax.random.PRNGKey(seed)
+        self.t: dict[str, Any] = {}
+
+    @property
+    def name(self) -> str:
+        return f"ours-{self.network}@{self.num_envs}"
+
+    def lower(self) -> None:
+        """Trace and lower init and update (Python, holds the GIL: main thread only)."""
+        t0 = time.perf_counter()
+        self._init_lowered = jax.jit(self.teacher.init).lower(self.key, self.hyper, self.env)
+        self.t["init_lower_s"] = time.perf_counter() - t0
+        state_shape = self._init_lowered.out_info
+        t0 = time.perf_counter()
+        self._lowered = jax.jit(self.teacher.update, donate_argnums=(0,)).lower(
+            state_shape, self.hyper, self.env)
+        self.t["lower_s"] = time.perf_counter() - t0
+
+    def compile(self, mode: str) -> None:
+        """XLA-compile init and update (releases the GIL: may run in a worker thread)."""
+        t0 = time.perf_counter()
+        self._init_c = self._init_lowered.compile()
+        self.t["init_xla_compile_s"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        self._update_c = self._lowered.compile()
+        self.t["xla_compile_s"] = time.perf_counter() - t0
+        self.t["compile_mode"] = mode
+        del self._init_lowered, self._lowered
+
+    def run(self, repeats: int) -> dict[str, Any]:
+        """Init, the first update call, then ``repeats`` timed calls; returns the row."""
+        t0 = time.perf_counter()
+        state = jax.block_until_ready(self._init_c(self.key, self.hyper, self.env))
+        init_run_s = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        state, metrics = jax.block_until_ready(self._update_c(state, self.hyper, self.env))
+        first_run_s = time.perf_counter() - t0
+        walls = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            state, metrics = jax.block_until_ready(self._update_c(state, self.hyper, self.env))
+            walls.append(time.perf_counter() - t0)
+        median = statistics.median(walls)
+        t = self.t
+        first_call_s = t["lower_s"] + t["xla_compile_s"] + first_run_s
+        reward = float(np.mean(np.asarray(metrics["train/reward"])))
+        row = {
+            "impl": "ours", "network": self.network, "num_envs": self.num_envs,
+            "steps_per_s": self.iterations * self.cfg.steps_per_iteration / median,
+            "compile_s": first_call_s - median,
+            "iterations_timed": self.iterations * repeats,
+            "iterations_per_call": self.iterations,
+            "timed_calls": repeats,
+            "median_call_s": median,
+            "wall_s": walls,
+            "first_call_s": first_call_s,
+            "lower_s": t["lower_s"],
+            "xla_compile_s": t["xla_compile_s"],
+            "first_run_s": first_run_s,
+            "compile_mode": t["compile_mode"],
+            "setup_s": t["init_lower_s"] + t["init_xla_compile_s"] + init_run_s,
+            "train_reward_finite": bool(np.isfinite(reward)),
+            "network_params": int(sum(x.size for x in jax.tree.leaves(state.ppo.params))),
+        }
+        del state, metrics, self._init_c, self._update_c
+        _free()
+        return row
+
+
+def time_ours(env: Any, network: str, num_envs: int, iterations: int, repeats: int,
+              seed: int) -> dict[str, Any]:
+    """Lower, compile (alone) and time one row of ours."""
+    job = OursJob(env, network, num_envs, iterations, seed)
+    job.lower()
+    job.compile("sequential")
+    return job.run(repeats)
+
+
+# --------------------------------------------------------------------------- brax
+def brax_ppo_kwargs(num_envs: int, iterations: int, epochs: int, seed: int,
+                    num_eval_envs: int, episode_length: int) -> dict[str, Any]:
+    """``brax.training.agents.ppo.train`` arguments matching one iteration of our teacher.
+
+    One brax training step = ``batch_size · num_minibatches / num_envs`` = 1 unroll of 24
+    steps of N envs (N·24 env steps), then ``num_updates_per_batch`` = 5 passes of 4
+    minibatches of N/4 length-24 trajectories each. That is our 5 epochs × 4 minibatches of
+    N·24/4 transitions. The hyperparameters are our ``PPOHyper`` / ``PPOLossConfig``
+    defaults. ``num_timesteps`` gives ``epochs`` epochs of ``iterations`` steps.
+    """
+    from ghost_jax.rl.ppo_loss import PPOHyper, PPOLossConfig
+
+    h, lc = PPOHyper(), PPOLossConfig()
+    return {
+        "num_timesteps": epochs * iterations * num_envs * 24,
+        "wrap_env": False,
+        "num_envs": num_envs,
+        # Unused for training with wrap_env=False; brax's Evaluator needs an int.
+        "episode_length": episode_length,
+        "unroll_length": 24,
+        "batch_size": num_envs // 4,
+        "num_minibatches": 4,
+        "num_updates_per_batch": 5,
+        "normalize_observations": True,
+        "learning_rate": float(h.lr),
+        "entropy_cost": float(h.entropy_coef),
+        "discounting": float(h.gamma),
+        "gae_lambda": float(h.lam),
+        "clipping_epsilon": float(h.clip_eps),
+        "clipping_epsilon_value": float(h.value_clip_eps) if lc.clip_value else None,
+        "vf_loss_coefficient": float(h.value_coef),
+        "max_grad_norm": float(lc.max_grad_norm),
+        "normalize_advantage": bool(lc.normalize_advantages),
+        "learning_rate_schedule": "ADAPTIVE_KL" if lc.adaptive_kl else None,
+        "desired_kl": float(h.desired_kl),
+        "learning_rate_schedule_min_lr": float(h.lr_min),
+        "learning_rate_schedule_max_lr": float(h.lr_max),
+        "bootstrap_on_timeout": True,
+        "num_evals": epochs + 1,
+        "run_evals": False,
+        "num_eval_envs": num_eval_envs,
+        "seed": seed,
+    }
+
+
+def brax_network_kwargs() -> dict[str, Any]:
+    """``make_ppo_networks`` arguments: our sizes, ELU, asymmetric obs keys, and a
+    state-independent learnable log-std Gaussian without tanh (as our policy)."""
+    from experiments.brax_adapter import POLICY_OBS_KEY, VALUE_OBS_KEY
+
+    return {
+        "policy_hidden_layer_sizes": HIDDEN,
+        "value_hidden_layer_sizes": HIDDEN,
+        "activation": "elu",
+        "policy_obs_key": POLICY_OBS_KEY,
+        "value_obs_key": VALUE_OBS_KEY,
+        "distribution_type": "normal",
+        "noise_std_type": "log",
+        "init_noise_std": 1.0,
+        "state_dependent_std": False,
+    }
+
+
+def time_brax(env: Any, num_envs: int, iterations: int, repeats: int, seed: int,
+              num_eval_envs: int) -> dict[str, Any]:
+    """Run brax's ``ppo.train`` for ``repeats + 1`` epochs of k steps; time them."""
+    from brax.training.agents.ppo import networks as ppo_networks
+    from brax.training.agents.ppo import train as ppo
+    from flax import linen
+
+    from experiments.brax_adapter import make_brax_env
+    from ghost_jax.envs.config import default_params
+    from ghost_jax.teacher.train import TeacherConfig
+
+    ensure_brax_jax_compat()
+    params = default_params(env.lib.num_clips, TeacherConfig().num_bins)
+    benv = make_brax_env(env, params)
+    net_kwargs = brax_network_kwargs()
+    net_kwargs["activation"] = linen.elu
+    factory = functools.partial(ppo_networks.make_ppo_networks, **net_kwargs)
+    epochs = repeats + 1
+    kwargs = brax_ppo_kwargs(num_envs, iterations, epochs, seed, num_eval_envs,
+                             int(env.cfg.episode_steps))
+    progress: list[tuple[float, int, float]] = []
+
+    def progress_fn(step: int, metrics: dict[str, Any]) -> None:
+        progress.append((time.perf_counter(), int(step), float(metrics["training/walltime"])))
+
+    t0 = time.perf_counter()
+    _, out_params, _ = ppo.train(environment=benv, network_factory=factory,
+                                 progress_fn=progress_fn, **kwargs)
+    total_s = time.perf_counter() - t0
+    if len(progress) != epochs:
+        raise RuntimeError(f"brax reported {len(progress)} epochs, expected {epochs}")
+    cumulative = [w for _, _, w in progress]
+    walls = [cumulative[0]] + [b - a for a, b in itertools.pairwise(cumulative)]
+    median = statistics.median(walls[1:])
+    steps_per_epoch = iterations * num_envs * 24
+    if progress[-1][1] != epochs * steps_per_epoch:
+        raise RuntimeError(f"brax ran {progress[-1][1]} env steps, expected "
+                           f"{epochs * steps_per_epoch}")
+    row = {
+        "impl": "brax", "network": "mlp", "num_envs": num_envs,
+        "steps_per_s": steps_per_epoch / median,
+        "compile_s": walls[0] - median,
+        "iterations_timed": iterations * repeats,
+        "iterations_per_call": iterations,
+        "timed_calls": repeats,
+        "median_call_s": median,
+        "wall_s": walls[1:],
+        "first_call_s": walls[0],
+        "setup_s": progress[0][0] - t0 - walls[0],
+        "train_total_s": total_s,
+        "network_params": int(sum(x.size for x in jax.tree.leaves(out_params[1:]))),
+    }
+    del out_params
+    _free()
+    return row
+
+
+# --------------------------------------------------------------------------- main
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(
+        prog="python -m experiments.bench_ppo",
+        description="PPO training env steps/s of our teacher (MLP, MoE, ΔMoE) and of brax's "
+                    "PPO (MLP) on our G1 tracking env, with first-call compile times.",
+    )
+    p.add_argument("--num-envs", type=int, nargs="+", default=[4096, 1024])
+    p.add_argument("--networks", nargs="+", choices=NETWORKS, default=list(NETWORKS),
+                   help="our actor kinds (brax runs the MLP only)")
+    p.add_argument("--no-brax", action="store_true", help="skip brax's PPO")
+    p.add_argument("--no-ours", action="store_true", help="skip our teacher")
+    p.add_argument("--iterations", type=int, default=5,
+                   help="PPO iterations per timed call (ours) / per epoch (brax)")
+    p.add_argument("--repeats", type=int, default=3,
+                   help="timed steady-state calls / epochs (median reported)")
+    p.add_argument("--num-eval-envs", type=int, default=16,
+                   help="brax evaluator batch (its reset is compiled, never run in timing)")
+    p.add_argument("--compile-workers", type=int, default=1,
+                   help="K > 1: after ours and brax (MLP) at the first size, compile every "
+                        "other row of ours at once in K threads (their compile_s is then "
+                        "contended, marked compile_mode)")
+    p.add_argument("--time-budget", type=float, default=None,
+                   help="seconds; start no new row after this (partial JSON is kept)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    args = p.parse_args(argv)
+    for n in args.num_envs:
+        if n % 4:
+            p.error(f"--num-envs {n}: must divide into 4 minibatches")
+    if args.iterations < 1 or args.repeats < 1:
+        p.error("--iterations and --repeats must be >= 1")
+    return args
+
+
+def _ratios(rows: list[dict[str, Any]]) -> tuple[dict[str, float], dict[str, dict[str, float]]]:
+    sps = {(r["impl"], r["network"], r["num_envs"]): r["steps_per_s"] for r in rows}
+    ratio_mlp = {str(n): sps[("ours", "mlp", n)] / sps[("brax", "mlp", n)]
+                 for (impl, net, n) in sps
+                 if impl == "ours" and net == "mlp" and ("brax", "mlp", n) in sps}
+    vs_mlp: dict[str, dict[str, float]] = {}
+    for (impl, net, n), v in sps.items():
+        if impl == "ours" and net != "mlp" and ("ours", "mlp", n) in sps:
+            vs_mlp.setdefault(net, {})[str(n)] = v / sps[("ours", "mlp", n)]
+    return ratio_mlp, vs_mlp
+
+
+def run(argv: Sequence[str] | None = None) -> dict[str, Any]:
+    """Run the benchmark, write the JSON report, return it."""
+    args = parse_args(argv)
+    argv_list = list(sys.argv[1:] if argv is None else argv)
+    t_start = time.perf_counter()
+    device = jax.devices()[0]
+    patched = ensure_brax_jax_compat() if not args.no_brax else False
+    env = build_env()
+    teacher_cfg = ours_teacher_config(env, "mlp", args.num_envs[0], args.iterations)
+    report: dict[str, Any] = {
+        "device": device.device_kind,
+        "platform": device.platform,
+        "num_devices": jax.device_count(),
+        "date": _dt.date.today().isoformat(),
+        "commit": _git_commit() or os.environ.get("GHOST_JAX_COMMIT"),
+        "command": " ".join(["python -m experiments.bench_ppo", *argv_list]),
+        "rows": [],
+        "ratio_mlp": {},
+        "ours_vs_ours_mlp": {},
+        "settings": {
+            "env": env_settings(env),
+            "iterations_per_call": args.iterations,
+            "timed_calls": args.repeats,
+            "env_steps_per_iteration": "num_envs * 24",
+            "timing": (
+                "steps_per_s = iterations_per_call * num_envs * 24 / median wall of the "
+                "steady-state calls. ours: jit(teacher.update, donate) with "
+                "iterations_per_update = iterations_per_call, block_until_ready, calls after "
+                "the first; brax: ppo.train epochs of iterations_per_call training steps, "
+                "walls from progress_fn's training/walltime, first epoch left out, "
+                "run_evals=False. compile_s = first call wall - median steady call (both); "
+                "ours' compile_mode says whether its XLA compile ran alone or concurrently."
+            ),
+            "ours": {
+                "teacher": {k: v for k, v in dataclasses.asdict(teacher_cfg).items()
+                            if k not in ("network", "num_envs", "iterations_per_update")},
+                "network": {"actor_hidden": list(HIDDEN), "critic_hidden": list(HIDDEN),
+                            "activation": "elu", "moe_num_experts":
+                            teacher_cfg.network.num_experts,
+                            "dmoe_condition_groups": "ghost_jax.teacher.train.dmoe_groups"},
+            },
+            "brax": {
+                "ppo_train": {k: v for k, v in brax_ppo_kwargs(
+                    args.num_envs[0], args.iterations, args.repeats + 1, args.seed,
+                    args.num_eval_envs, int(env.cfg.episode_steps)).items()
+                              if k not in ("num_envs", "batch_size", "num_timesteps")},
+                "batch_size": "num_envs / 4",
+                "num_timesteps": "(timed_calls + 1) * iterations_per_call * num_envs * 24",
+                "make_ppo_networks": brax_network_kwargs(),
+                "env_wrapping": (
+                    "wrap_env=False: experiments/brax_adapter.py make_brax_env = brax "
+                    "VmapWrapper(BraxTrackingEnv); our env auto-resets inside step, so brax's "
+                    "EpisodeWrapper/AutoResetWrapper are not used (the auto-reset wrapper "
+                    "would overwrite our fresh start states with a cached first state)"),
+                "fixed_env_params": "default_params(num_clips, num_bins=20) (uniform starts)",
+                "jax_device_put_replicated_shim": patched,
+            },
+            "differences": [
+                "ours updates the adaptive start sampler and the env params every iteration; "
+                "brax trains on fixed default env params",
+                "ours computes values and GAE once per iteration on the rollout and shuffles "
+                "single transitions into minibatches; brax recomputes values and GAE inside "
+                "every minibatch loss over whole 24-step trajectories (N/4 per minibatch)",
+                "ours bootstraps time-outs with V(final_critic_obs) (one more critic pass per "
+                "step in the rollout); brax's bootstrap_on_timeout adds gamma*V(s_t) at "
+                "time-outs",
+                "ours passes env and params as jit arguments; brax closes over the env (its "
+                "arrays become constants of the compiled epoch) and runs under pmap over one "
+                "device",
+                "brax keeps next_observation of every step in its rollout batch",
+            ],
+        },
+        "versions": {
+            "python": platform.python_version(),
+            "jax": jax.__version__,
+            "jaxlib": _version("jaxlib"),
+            "mujoco": _version("mujoco"),
+            "mujoco-mjx": _version("mujoco-mjx"),
+            "brax": _version("brax"),
+            "flax": _version("flax"),
+            "optax": _version("optax"),
+        },
+        "complete": False,
+    }
+    env_flags = {k: os.environ[k] for k in ("XLA_FLAGS", "XLA_PYTHON_CLIENT_MEM_FRACTION",
+                                             "JAX_DEFAULT_MATMUL_PRECISION") if k in os.environ}
+    if env_flags:
+        report["env_vars"] = env_flags
+
+    def write() -> None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(report, indent=2) + "\n")
+
+    # Size by size in the given order; at each size the head-to-head (ours MLP, brax MLP)
+    # first, then ΔMoE, then MoE, so a --time-budget cut loses the least important rows.
+    jobs: list[tuple[str, str, int]] = []
+    for n in args.num_envs:
+        if not args.no_ours and "mlp" in args.networks:
+            jobs.append(("ours", "mlp", n))
+        if not args.no_brax:
+            jobs.append(("brax", "mlp", n))
+        jobs.extend(("ours", net, n) for net in ("dmoe", "moe")
+                    if not args.no_ours and net in args.networks)
+    skipped: list[str] = []
+
+    def over_budget() -> bool:
+        return args.time_budget is not None and time.perf_counter() - t_start > args.time_budget
+
+    def record(row: dict[str, Any]) -> None:
+        report["rows"].append(row)
+        report["ratio_mlp"], report["ours_vs_ours_mlp"] = _ratios(report["rows"])
+        print(f"[bench_ppo]   {row['impl']} {row['network']} num_envs={row['num_envs']}: "
+              f"{row['steps_per_s']:,.0f} env steps/s, compile {row['compile_s']:.1f} s, "
+              f"setup {row['setup_s']:.1f} s", flush=True)
+        write()
+
+    def run_alone(job: tuple[str, str, int]) -> None:
+        impl, net, n = job
+        if over_budget():
+            skipped.append(f"{impl}-{net}@{n}")
+            return
+        print(f"[bench_ppo] {impl} {net} num_envs={n} ...", flush=True)
+        if impl == "ours":
+            record(time_ours(env, net, n, args.iterations, args.repeats, args.seed))
+        else:
+            record(time_brax(env, n, args.iterations, args.repeats, args.seed,
+                             args.num_eval_envs))
+
+    if args.compile_workers <= 1:
+        for job in jobs:
+            run_alone(job)
+    else:
+        # The head-to-head pair at the first size runs alone (uncontended compile times).
+        # Every other row of ours is then lowered, XLA-compiled at once in worker threads
+        # (compiles release the GIL) and timed one by one with no compile in flight; brax's
+        # other sizes (compiled inside ppo.train) run alone last.
+        first = [j for j in jobs if j[2] == args.num_envs[0] and j[1] == "mlp"]
+        # MoE rows run last: their init hangs on the CPU backend (README), so a hang elsewhere
+        # would cost the fewest rows.
+        rest_ours = sorted((j for j in jobs if j not in first and j[0] == "ours"),
+                           key=lambda j: j[1] == "moe")
+        rest_brax = [j for j in jobs if j not in first and j[0] == "brax"]
+        for job in first:
+            run_alone(job)
+        if rest_ours and not over_budget():
+            ojobs = []
+            for _, net, n in rest_ours:
+                print(f"[bench_ppo] lower ours {net} num_envs={n} ...", flush=True)
+                oj = OursJob(env, net, n, args.iterations, args.seed)
+                oj.lower()
+                ojobs.append(oj)
+            mode = f"concurrent ({args.compile_workers} threads, {len(ojobs)} jobs)"
+            print(f"[bench_ppo] compile {len(ojobs)} rows, {mode} ...", flush=True)
+            t0 = time.perf_counter()
+            with ThreadPoolExecutor(args.compile_workers) as pool:
+                list(pool.map(lambda j: j.compile(mode), ojobs))
+            report["concurrent_compile_wall_s"] = time.perf_counter() - t0
+            for oj in ojobs:  # already compiled: the runs are short, no budget check
+                print(f"[bench_ppo] run {oj.name} ...", flush=True)
+                record(oj.run(args.repeats))
+        else:
+            skipped.extend(f"{i}-{net}@{n}" for i, net, n in rest_ours)
+        for job in rest_brax:
+            run_alone(job)
+    report["skipped_over_time_budget"] = skipped
+    report["complete"] = not skipped
+    report["total_wall_s"] = time.perf_counter() - t_start
+    write()
+    print(f"[bench_ppo] ratio ours/brax (MLP): {report['ratio_mlp']}", flush=True)
+    print(f"[bench_ppo] wrote {args.out}", flush=True)
+    return report
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``ghost-jax bench ppo`` / ``python -m experiments.bench_ppo``: run, return exit code 0."""
+    run(argv)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
