@@ -85,7 +85,8 @@ def _bench(argv: list[str]) -> int:
     except ModuleNotFoundError as err:
         print(f"error: {err}: run from a source checkout (pip install -e .)", file=sys.stderr)
         return 2
-    return int(module.main(argv[1:]) or 0)
+    result = module.main(argv[1:])
+    return result if isinstance(result, int) else 0  # some benchmarks return their record
 
 
 if __name__ == "__main__":

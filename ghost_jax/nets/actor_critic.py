@@ -155,9 +155,29 @@ def make_actor_critic(
                  cfg.layer_norm)
     extras_key = {"mlp": None, "moe": "gate_probs", "dmoe": "fusion_weights"}[cfg.kind]
 
+    def init_actor(key: jax.Array) -> Params:
+        obs = jnp.zeros((1, obs_size))
+        if not isinstance(actor, MoE):
+            return actor.init(key, obs)["params"]
+        # The MoE's stacked experts are initialised one after another (lax.map) rather than
+        # under nn.vmap: several vmapped orthogonal (QR) initialisers in one jit deadlock
+        # XLA's CPU runtime (jax 0.10/0.11). Same parameter tree as ``actor.init``.
+        key_experts, key_gate = jax.random.split(key)
+        expert = MLP(actor.hidden, actor.out_size, actor.activation, actor.init_scheme,
+                     actor.out_gain, actor.layer_norm)
+        experts = jax.lax.map(lambda k: expert.init(k, obs)["params"],
+                              jax.random.split(key_experts, actor.num_experts))
+        gate = MLP(actor.gate_hidden, actor.num_experts, actor.activation, actor.init_scheme,
+                   actor.gate_gain)
+        params = {"experts": experts, "gate": gate.init(key_gate, obs)["params"]}
+        expected = jax.tree.structure(jax.eval_shape(actor.init, key, obs)["params"])
+        if jax.tree.structure(params) != expected:
+            raise AssertionError("MoE parameter tree differs from its module's")
+        return params
+
     def init(key: jax.Array) -> Params:
         key_actor, key_critic = jax.random.split(key)
-        actor_params = actor.init(key_actor, jnp.zeros((1, obs_size)))["params"]
+        actor_params = init_actor(key_actor)
         critic_params = critic.init(key_critic, jnp.zeros((1, critic_obs_size)))["params"]
         log_std = jnp.full((action_size,), cfg.init_log_std, jnp.float32)
         return {"actor": actor_params, "critic": critic_params, "log_std": log_std}
