@@ -23,12 +23,10 @@ from __future__ import annotations
 import argparse
 import datetime as _dt
 import gc
-import importlib.metadata as _md
 import json
 import os
 import platform
 import statistics
-import subprocess
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -40,6 +38,8 @@ import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
+
+from experiments.records import git_commit, package_version
 
 DEFAULT_OUT = Path(__file__).resolve().parent / "results" / "env_throughput.json"
 
@@ -263,22 +263,6 @@ class PlaygroundBench:
 
 
 # --------------------------------------------------------------------------- run + report
-def _git_commit() -> str | None:
-    try:
-        out = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True,
-            cwd=Path(__file__).resolve().parent, timeout=10,
-        )
-        return out.stdout.strip() or None
-    except (OSError, subprocess.SubprocessError):
-        return None
-
-
-def _version(dist: str) -> str | None:
-    try:
-        return _md.version(dist)
-    except _md.PackageNotFoundError:
-        return None
 
 
 def _free(*objs: Any) -> None:
@@ -329,7 +313,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         "platform": device.platform,
         "num_devices": jax.device_count(),
         "date": _dt.date.today().isoformat(),
-        "commit": _git_commit() or os.environ.get("GHOST_JAX_COMMIT"),
+        "commit": git_commit(),
         "command": " ".join(["python -m experiments.bench_env", *argv_list]),
         "steps_timed": args.steps,
         "repeats": args.repeats,
@@ -339,11 +323,11 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         "versions": {
             "python": platform.python_version(),
             "jax": jax.__version__,
-            "jaxlib": _version("jaxlib"),
+            "jaxlib": package_version("jaxlib"),
             "mujoco": mujoco.__version__,
-            "mujoco-mjx": _version("mujoco-mjx"),
-            "brax": _version("brax"),
-            "playground": _version("playground") if args.playground else None,
+            "mujoco-mjx": package_version("mujoco-mjx"),
+            "brax": package_version("brax"),
+            "playground": package_version("playground") if args.playground else None,
         },
         "rows": [],
         "complete": False,

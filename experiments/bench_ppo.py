@@ -45,13 +45,11 @@ import dataclasses
 import datetime as _dt
 import functools
 import gc
-import importlib.metadata as _md
 import itertools
 import json
 import os
 import platform
 import statistics
-import subprocess
 import sys
 import time
 from collections.abc import Sequence
@@ -62,28 +60,14 @@ from typing import Any
 import jax
 import numpy as np
 
+from experiments.records import git_commit, package_version
+
 DEFAULT_OUT = Path(__file__).resolve().parent / "results" / "ppo_throughput.json"
 NETWORKS = ("mlp", "moe", "dmoe")
 HIDDEN = (512, 256, 128)
 
 
 # --------------------------------------------------------------------------- helpers
-def _git_commit() -> str | None:
-    try:
-        out = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True,
-            cwd=Path(__file__).resolve().parent, timeout=10,
-        )
-        return out.stdout.strip() or None
-    except (OSError, subprocess.SubprocessError):
-        return None
-
-
-def _version(dist: str) -> str | None:
-    try:
-        return _md.version(dist)
-    except _md.PackageNotFoundError:
-        return None
 
 
 def _free() -> None:
@@ -427,7 +411,7 @@ def run(argv: Sequence[str] | None = None) -> dict[str, Any]:
         "platform": device.platform,
         "num_devices": jax.device_count(),
         "date": _dt.date.today().isoformat(),
-        "commit": _git_commit() or os.environ.get("GHOST_JAX_COMMIT"),
+        "commit": git_commit(),
         "command": " ".join(["python -m experiments.bench_ppo", *argv_list]),
         "rows": [],
         "ratio_mlp": {},
@@ -488,12 +472,12 @@ def run(argv: Sequence[str] | None = None) -> dict[str, Any]:
         "versions": {
             "python": platform.python_version(),
             "jax": jax.__version__,
-            "jaxlib": _version("jaxlib"),
-            "mujoco": _version("mujoco"),
-            "mujoco-mjx": _version("mujoco-mjx"),
-            "brax": _version("brax"),
-            "flax": _version("flax"),
-            "optax": _version("optax"),
+            "jaxlib": package_version("jaxlib"),
+            "mujoco": package_version("mujoco"),
+            "mujoco-mjx": package_version("mujoco-mjx"),
+            "brax": package_version("brax"),
+            "flax": package_version("flax"),
+            "optax": package_version("optax"),
         },
         "complete": False,
     }
