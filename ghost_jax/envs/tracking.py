@@ -22,6 +22,7 @@ from ghost_jax.envs.obs_spec import ObsSpec
 from ghost_jax.envs.physics import (
     DomainSample,
     PhysicsIds,
+    RobotKinematics,
     contact_summary,
     identity_domain,
     mjx,
@@ -35,6 +36,7 @@ from ghost_jax.envs.physics import (
 from ghost_jax.envs.rewards import (
     PENALTY_TERMS,
     TRACKING_TERMS,
+    RelativeReference,
     penalty_terms,
     relative_reference,
     tracking_errors,
@@ -189,7 +191,8 @@ class TrackingEnv:
             domain=domain,
             next_push=self._push_interval(k_push, params),
         )
-        obs, history = self._observe(k_obs, params, data, info)
+        rel = relative_reference(robot, ref, self.ids.anchor_index)
+        obs, history = self._observe(k_obs, params, info, robot, rel, jnp.zeros(2))
         info = info.replace(history=history)
         zero = jnp.float32(0.0)
         return EnvState(
@@ -244,7 +247,7 @@ class TrackingEnv:
         done = terminated | truncated
 
         info = info.replace(last_action=action)
-        obs, history = self._observe(k_obs, params, data, info)
+        obs, history = self._observe(k_obs, params, info, robot, rel, foot_force)
         info = info.replace(history=history)
         metrics = {f"reward/{k}": v for k, v in terms.items()}
         metrics.update(step_metrics(robot, ref, anchor))
@@ -328,13 +331,17 @@ class TrackingEnv:
         return data.replace(qvel=qvel), next_push - self.cfg.control_dt
 
     def _observe(
-        self, key: jax.Array, params: TrackingParams, data: mjx.Data, info: TrackingInfo
+        self, key: jax.Array, params: TrackingParams, info: TrackingInfo,
+        robot: RobotKinematics, rel: RelativeReference, foot_force: jax.Array,
     ) -> tuple[Observation, jax.Array]:
-        robot = robot_kinematics(self.ids, data)
+        """Actor and critic observations of the state ``robot`` at ``info.time``.
+
+        ``rel`` is the reference at that time carried to the robot anchor; ``foot_force`` (2,)
+        the feet's normal forces (both already computed by the caller for the reward).
+        """
         anchor = self.ids.anchor_index
         offsets = jnp.asarray(self.cfg.future_steps, jnp.float32) * self.cfg.control_dt
         future = frame_at(self.lib, info.clip, info.time + offsets)
-        ref_now = frame_at(self.lib, info.clip, info.time)
         proprio = O.proprio_terms(robot, self.default_joint_pos, info.last_action)
         reference = O.reference_terms(robot, future, anchor, with_anchor_pos=True)
         noisy = O.add_noise(key, {**proprio, **reference}, params.obs_noise)
@@ -342,8 +349,6 @@ class TrackingEnv:
         actor_parts = dict(noisy)
         if self.cfg.history > 1:
             actor_parts.update(O.history_terms(history, self.num_joints))
-        foot_force, _ = contact_summary(self.ids, data)
-        rel = relative_reference(robot, ref_now, anchor)
         critic_parts = {**proprio, **reference}
         critic_parts.update(
             O.privileged_terms(robot, rel, anchor, foot_force, self.body_weight, info.domain)
