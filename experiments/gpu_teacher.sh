@@ -3,16 +3,21 @@
 # Carry [".whl", ".data"]; .data/ holds the clip (copied from ../shared/data, never committed).
 # Writes metrics.csv, eval.json, config.json and teacher_single_clip.json into $OUT.
 set -uo pipefail
-python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target "$PWD/.site" .whl/*.whl \
-  && export PYTHONPATH="$PWD/.site:$PWD" PYTHONUNBUFFERED=1 || exit 1
+# LOCAL=1 runs it here (CPU, installed venv) as a smoke test of the script itself.
+if [ -z "${LOCAL:-}" ]; then
+  python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target "$PWD/.site" \
+    .whl/*.whl && export PYTHONPATH="$PWD/.site:$PWD" PYTHONUNBUFFERED=1 || exit 1
+fi
 OUT="${OUT:-$PWD/experiments/results}"
 CLIP="${CLIP:-.data/J_ShortDance16_JazzWalk.csv.gz}"
 MINUTES="${MINUTES:-7}"
-nvidia-smi -L
+nvidia-smi -L 2>/dev/null
 RUN=runs/teacher_single_clip
 cmd=(python3 -m ghost_jax.cli.main train teacher --out "$RUN" --motions "$CLIP" --fps 60
      --network dmoe --num-envs "${NUM_ENVS:-4096}" --steps 2000000000 --minutes "$MINUTES"
-     --iterations-per-update 10 --checkpoint-every 10)
+     --iterations-per-update "${ITERS_PER_UPDATE:-10}" --checkpoint-every 10)
+# A run that came back from an earlier call (.data/teacher_run.tgz) continues from its checkpoint.
+if [ -f .data/teacher_run.tgz ]; then tar xzf .data/teacher_run.tgz && cmd+=(--resume); fi
 echo "${cmd[*]}"
 "${cmd[@]}" 2>&1 | grep -v "Failed to import" | tail -20
 cp "$RUN/metrics.csv" "$RUN/eval.json" "$OUT/" 2>/dev/null
@@ -21,8 +26,9 @@ python3 -m ghost_jax.cli.main export "$RUN" "$OUT/policy.npz" 2>&1 | grep -v "Fa
 python3 -m ghost_jax.cli.main eval "$OUT/policy.npz" --sim mujoco --motions "$CLIP" --json \
   --out "$RUN/sim2sim" > "$RUN/mujoco_eval.json" 2>"$RUN/mujoco_eval.err"; tail -3 "$RUN/mujoco_eval.err"
 cp "$RUN/sim2sim/sim2sim.png" "$OUT/" 2>/dev/null
-MUJOCO_GL=egl timeout 120 python3 -m ghost_jax.cli.main play "$OUT/policy.npz" --motion "$CLIP" \
-  --video "$OUT/teacher_single_clip.mp4" --fast-render 2>&1 | grep -v "Failed to import" | tail -2
+# The run (config, metrics, newest checkpoint) comes back as one file, to resume or distil from.
+latest=$(ls -d "$RUN"/checkpoints/[0-9]* 2>/dev/null | sort -V | tail -1)
+tar czf "$OUT/teacher_run.tgz" "$RUN/config.json" "$RUN/metrics.csv" "$RUN/eval.json" "$latest"
 python3 - "$RUN" "$OUT" "${cmd[*]}" <<'PY'
 import csv, datetime, json, os, subprocess, sys
 run, out, command = sys.argv[1:]
