@@ -297,6 +297,9 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
                         "(their compile_s is then contended, marked compile_mode)")
     p.add_argument("--time-budget", type=float, default=None,
                    help="seconds; start no new compile after this (partial JSON is kept)")
+    p.add_argument("--raw-physics", action="store_true",
+                   help="also time bare batched mjx.step of our model, two variants of it and "
+                        "Playground's model at the largest --num-envs (experiments/raw_physics)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, default=DEFAULT_OUT)
     return p.parse_args(argv)
@@ -365,10 +368,19 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         variants.append(("playground", lambda n: PlaygroundBench(
             n, not args.playground_no_dr, args.playground_full_reset)))
 
+    raw_names: list[str] = []
+    if args.raw_physics:
+        from experiments.raw_physics import VARIANTS, RawPhysicsBench
+
+        raw_names = [v for v in VARIANTS if args.playground or v != "raw_playground"]
+        for v in raw_names:
+            variants.append((v, lambda n, v=v: RawPhysicsBench(v, n)))
+
     rows: dict[int, dict[str, Any]] = {}
     for n in args.num_envs:
         row: dict[str, Any] = {"num_envs": n}
-        for name in dict.fromkeys([*(v for v, _ in variants), "playground"]):
+        names = [v for v, _ in variants if v not in raw_names or n == max(args.num_envs)]
+        for name in dict.fromkeys([*names, "playground"]):
             for col in ("env_sps", "physics_sps", "compile_s"):
                 row[f"{name}_{col}"] = None
         rows[n] = row
@@ -376,8 +388,9 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     builders = dict(variants)
     # The head-to-head columns (ours with DR, playground) first at every size, then ours
     # without DR, so that a --time-budget cut loses the least important numbers.
-    main_names = [v for v, _ in variants if v != "ours_nodr"]
+    main_names = [v for v, _ in variants if v != "ours_nodr" and v not in raw_names]
     order = [(n, v) for n in args.num_envs for v in main_names]
+    order += [(max(args.num_envs), v) for v in raw_names]
     order += [(n, "ours_nodr") for n in args.num_envs if "ours_nodr" in builders]
     skipped: list[str] = []
 

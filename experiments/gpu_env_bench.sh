@@ -9,8 +9,9 @@
 # It writes env_throughput.json (+ the log) into $OUT/ (what comes back) and a copy into
 # experiments/results/ (the JSON is rewritten after every measurement, so a cut run keeps what
 # it measured). Stages: ours and playground at 1024 compiled and timed alone (their compile
-# times are the uncontended ones); then the 7 other jobs compiled at once in 7 threads; then
-# timed one by one. BENCH_TIME_BUDGET (s, default 240): no compile stage starts after it;
+# times are the uncontended ones); then the 8 other jobs (both envs at 4096 and 8192, the four
+# raw-physics variants of experiments/raw_physics.py at 8192) compiled at once in 8 threads;
+# then timed one by one. BENCH_TIME_BUDGET (s, default 300): no compile stage starts after it;
 # BENCH_TIMEOUT (s, default 540) kills the benchmark, keeping the call under the 10 min cap.
 set -uo pipefail
 
@@ -25,7 +26,7 @@ python3 -c "import jax, mujoco; print('jax', jax.__version__, jax.devices(), 'mu
 
 timeout -s INT "${BENCH_TIMEOUT:-540}" python3 -m experiments.bench_env \
   --num-envs 1024 4096 8192 --steps 50 --repeats 5 --playground --playground-no-dr \
-  --compile-workers 7 --time-budget "${BENCH_TIME_BUDGET:-240}" \
+  --no-ours-nodr --raw-physics --compile-workers 8 --time-budget "${BENCH_TIME_BUDGET:-300}" \
   --out "$OUT/env_throughput.json" 2>&1 | tee "$OUT/bench_env.log"
 rc=${PIPESTATUS[0]}
 

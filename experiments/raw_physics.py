@@ -1,0 +1,112 @@
+"""Raw MJX physics throughput: batched ``mjx.step`` alone, with no task around it.
+
+The env benchmark's head-to-head columns time whole environments (physics + observations,
+rewards, resets). To say where the time goes, these variants time only the physics of a
+model: N envs from the model's keyframe, PD targets ``ctrl0 + scale·a`` held for the env's
+substeps, ``lax.scan`` over control steps (the same ``Job`` timing core as the envs).
+
+Variants (``VARIANTS``):
+
+* ``raw_ours``: our scene as shipped (``robots/g1/scene.xml``).
+* ``raw_ours_pg_solver``: ours with Playground's solver budget (Newton 3 iterations,
+  5 line-search iterations) instead of ours (4 / 8).
+* ``raw_ours_pg_contacts``: ours with Playground's solver budget and a contact set like
+  Playground's (the 8 sole spheres on the floor, foot-foot and hand-thigh pairs; no fall
+  pairs, no other self pairs).
+* ``raw_playground``: Playground's ``G1JoystickFlatTerrain`` MJX model (2 ms, 10 substeps).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import mujoco
+from flax import struct
+
+from ghost_jax.envs.physics import mjx, physics_step
+
+VARIANTS = ("raw_ours", "raw_ours_pg_solver", "raw_ours_pg_contacts", "raw_playground")
+
+# Pairs of our scene kept in the Playground-like contact set (besides the sole spheres).
+_PG_LIKE_SELF_PAIRS = ("feet_cross", "left_hand_thigh", "right_hand_thigh")
+
+
+@struct.dataclass
+class RawState:
+    data: mjx.Data
+    reward: jax.Array  # (N,) pelvis height: keeps the physics live in the benchmark's sum
+
+
+def our_model(variant: str) -> tuple[mujoco.MjModel, float, int]:
+    """(MjModel, action scale, substeps) of one of our variants."""
+    from ghost_jax.robots import load_robot
+
+    spec = load_robot("g1")
+    model = spec.mj_model()
+    if variant == "raw_ours_pg_contacts":
+        def name(i: int) -> str:
+            return mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, int(i))
+
+        floor, feet = name(spec.floor_geom_id), {name(i) for i in spec.foot_geom_ids}
+        mj_spec = mujoco.MjSpec.from_file(str(spec.scene_path))
+        for pair in list(mj_spec.pairs):
+            sole = pair.geomname2 == floor and pair.geomname1 in feet
+            if not (sole or pair.name in _PG_LIKE_SELF_PAIRS):
+                mj_spec.delete(pair)
+        model = mj_spec.compile()
+    if variant in ("raw_ours_pg_solver", "raw_ours_pg_contacts"):
+        model.opt.iterations, model.opt.ls_iterations = 3, 5
+    substeps = round(0.02 / model.opt.timestep)
+    return model, 0.25, substeps
+
+
+class RawPhysicsBench:
+    """``reset``/``step``/``describe`` over bare MJX data, for ``bench_env.Job``."""
+
+    def __init__(self, variant: str, num_envs: int) -> None:
+        if variant == "raw_playground":
+            from experiments import playground_g1
+
+            env, info = playground_g1.load_env(num_envs, jax.random.PRNGKey(1))
+            self.mj_model, self.mjx_model = playground_g1.model_settings(env)
+            self.scale, self.substeps = 0.5, int(info["substeps"])
+            key_name = "knees_bent"
+        else:
+            self.mj_model, self.scale, self.substeps = our_model(variant)
+            self.mjx_model = mjx.put_model(self.mj_model, impl="jax")
+            key_name = "knees_bent"
+        key_id = mujoco.mj_name2id(self.mj_model, mujoco.mjtObj.mjOBJ_KEY, key_name)
+        self.qpos0 = jnp.asarray(self.mj_model.key_qpos[key_id])
+        self.ctrl0 = self.qpos0[7:7 + self.mj_model.nu]
+        self.action_size = int(self.mj_model.nu)
+        self.variant = variant
+
+    @property
+    def args(self) -> tuple:
+        return (self.mjx_model, self.qpos0, self.ctrl0)
+
+    def reset(self, args: tuple, keys: jax.Array) -> RawState:
+        model, qpos0, ctrl0 = args
+
+        def one(key: jax.Array) -> mjx.Data:
+            noise = 0.05 * jax.random.uniform(key, qpos0[7:].shape, minval=-1.0, maxval=1.0)
+            data = mjx.make_data(model).replace(qpos=qpos0.at[7:].add(noise), ctrl=ctrl0)
+            return mjx.forward(model, data)
+
+        data = jax.vmap(one)(keys)
+        return RawState(data=data, reward=data.qpos[:, 2])
+
+    def step(self, args: tuple, state: RawState, actions: jax.Array) -> RawState:
+        model, _, ctrl0 = args
+        step_one = jax.vmap(lambda d, c: physics_step(model, d, c, self.substeps))
+        data = step_one(state.data, ctrl0 + self.scale * actions)
+        return RawState(data=data, reward=data.qpos[:, 2])
+
+    def describe(self, state: RawState) -> dict[str, Any]:
+        from experiments.bench_env import physics_settings
+
+        s = physics_settings(self.mj_model, self.mjx_model, state.data, self.substeps)
+        s.update(env=f"{self.variant}: batched mjx.step only (no task, no reset)")
+        return s
