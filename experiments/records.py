@@ -9,15 +9,17 @@ from pathlib import Path
 
 
 def git_commit() -> str | None:
-    """Short HEAD of this checkout, else ``$GHOST_JAX_COMMIT`` (the device has no git)."""
+    """``$GHOST_JAX_COMMIT`` if set (device calls: their copy of .git can lag), else short HEAD."""
+    if os.environ.get("GHOST_JAX_COMMIT"):
+        return os.environ["GHOST_JAX_COMMIT"]
     try:
         out = subprocess.run(
             ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True,
             cwd=Path(__file__).resolve().parent, timeout=10,
         )
-        return out.stdout.strip() or os.environ.get("GHOST_JAX_COMMIT")
+        return out.stdout.strip() or None
     except (OSError, subprocess.SubprocessError):
-        return os.environ.get("GHOST_JAX_COMMIT")
+        return None
 
 
 def package_version(dist: str) -> str | None:

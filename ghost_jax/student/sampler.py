@@ -27,21 +27,12 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
+from ghost_jax.diffusion_numbers import ddim_timesteps
 from ghost_jax.student.schedule import DiffusionSchedule, extract, predict_eps_from_x0
 
 # (x_t (..., A), t int32 (...), cond pytree) -> x0_hat (..., A)
 ModelFn = Callable[[jax.Array, jax.Array, Any], jax.Array]
-
-
-def ddim_timesteps(num_train_steps: int, num_sample_steps: int) -> np.ndarray:
-    """(k,) int32 descending timesteps of a k-step sampler over T training steps."""
-    if not 1 <= num_sample_steps <= num_train_steps:
-        raise ValueError(f"need 1 <= sampling steps ({num_sample_steps}) <= T ({num_train_steps})")
-    if num_sample_steps == 1:
-        return np.array([num_train_steps - 1], dtype=np.int32)
-    return np.round(np.linspace(num_train_steps - 1, 0, num_sample_steps)).astype(np.int32)
 
 
 def ddim_step(

@@ -16,6 +16,8 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
+from ghost_jax.diffusion_numbers import cosine_alphas_cumprod
+
 
 @struct.dataclass
 class DiffusionSchedule:
@@ -47,10 +49,7 @@ def schedule_from_alphas_cumprod(alphas_cumprod: np.ndarray) -> DiffusionSchedul
 def cosine_schedule(num_steps: int = 50, s: float = 0.008, max_beta: float = 0.999
                     ) -> DiffusionSchedule:
     """The iDDPM cosine schedule with ``num_steps`` steps (offset ``s``, β clipped at max_beta)."""
-    u = np.arange(num_steps + 1, dtype=np.float64) / num_steps
-    alpha_bar = np.cos((u + s) / (1.0 + s) * np.pi / 2.0) ** 2
-    betas = np.minimum(1.0 - alpha_bar[1:] / alpha_bar[:-1], max_beta)
-    return schedule_from_alphas_cumprod(np.cumprod(1.0 - betas))
+    return schedule_from_alphas_cumprod(cosine_alphas_cumprod(num_steps, s, max_beta))
 
 
 def extract(coef: jax.Array, t: jax.Array, x: jax.Array) -> jax.Array:
