@@ -1,5 +1,9 @@
 """``ghost-jax export RUN_DIR [OUT]``, ``ghost-jax play POLICY --motion CLIP`` and
-``ghost-jax eval POLICY_OR_RUN --sim mujoco`` (sim-to-sim evaluation in CPU MuJoCo)."""
+``ghost-jax eval POLICY_OR_RUN --sim mujoco`` (sim-to-sim evaluation in CPU MuJoCo).
+
+Each takes a teacher or a student: a teacher run exports to a policy file, a student run
+(``config.json`` with ``"kind": "student"``) to a student file; both play and evaluate alike.
+"""
 
 from __future__ import annotations
 
@@ -15,11 +19,11 @@ import tyro
 
 @dataclasses.dataclass(frozen=True)
 class Export:
-    """Export a run's newest checkpoint as one self-describing policy .npz."""
+    """Export a teacher or student run's newest checkpoint as one self-describing .npz."""
 
     run_dir: Annotated[Path, tyro.conf.Positional]
     out: Annotated[Path | None, tyro.conf.Positional] = None
-    """Output file (default: RUN_DIR/policy.npz)."""
+    """Output file (default: RUN_DIR/policy.npz, or RUN_DIR/student.npz for a student run)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -27,7 +31,7 @@ class Play:
     """Play an exported policy (or a run directory) on one clip in CPU MuJoCo."""
 
     policy: Annotated[Path, tyro.conf.Positional]
-    """policy.npz, or a run directory (exported on the fly)."""
+    """policy.npz / student.npz, or a teacher or student run directory (exported on the fly)."""
     motion: str = "stand"
     """A built-in clip name or a motion file."""
     video: Path | None = None
@@ -69,16 +73,32 @@ class SimEval:
     seed: int = 0
 
 
+def is_student_run(run_dir: Path) -> bool:
+    """Whether ``run_dir/config.json`` says ``"kind": "student"``."""
+    from ghost_jax.conditioning.latent_run import read_run_config, run_kind
+
+    return run_kind(read_run_config(run_dir)) == "student"
+
+
+def export_run(run_dir: Path, out: Path | None = None):
+    """Export a teacher run (policy file) or a student run (student file); the written file."""
+    from ghost_jax.export import export_policy, export_student
+
+    student = is_student_run(run_dir)
+    out = out if out is not None else run_dir / ("student.npz" if student else "policy.npz")
+    return (export_student if student else export_policy)(run_dir, out)
+
+
 def resolve_policy(policy_or_run: Path):
-    """A loaded ``PolicyFile`` from a .npz, or from a run directory (exported to a temp file)."""
-    from ghost_jax.export import export_policy, load_policy_file
+    """A loaded ``PolicyFile`` (``StudentFile`` for a student) from a .npz, or from a run
+    directory (exported to a temp file)."""
+    from ghost_jax.export import read_policy
 
     path = Path(policy_or_run)
     if path.is_dir():
         out = Path(tempfile.mkdtemp(prefix="ghost_jax_export_")) / "policy.npz"
-        export_policy(path, out)
-        return load_policy_file(out)
-    return load_policy_file(path)
+        return read_policy(export_run(path, out).path)
+    return read_policy(path)
 
 
 def _motions(pf, motions: tuple[str, ...]) -> tuple[str, ...]:
@@ -90,12 +110,14 @@ def _motions(pf, motions: tuple[str, ...]) -> tuple[str, ...]:
 
 
 def run_export(cmd: Export) -> int:
-    from ghost_jax.export import export_policy
+    from ghost_jax.export import StudentFile
 
-    out = cmd.out if cmd.out is not None else cmd.run_dir / "policy.npz"
-    pf = export_policy(cmd.run_dir, out)
-    print(f"wrote {out}: {pf.network['kind']} actor, obs {pf.obs_size}, {pf.action_size} "
-          f"joints, iteration {pf.source.get('iteration')}")
+    pf = export_run(cmd.run_dir, cmd.out)
+    what = (f"{pf.arch.kind} student ({pf.arch.width}x{pf.arch.depth}), latent {pf.latent_dim}, "
+            f"proprio {pf.proprio_size}" if isinstance(pf, StudentFile)
+            else f"{pf.network['kind']} actor, obs {pf.obs_size}")
+    print(f"wrote {pf.path}: {what}, {pf.action_size} joints, iteration "
+          f"{pf.source.get('iteration')}")
     return 0
 
 

@@ -13,7 +13,7 @@ from typing import Annotated
 
 import tyro
 
-from ghost_jax.cli import export, motion, train
+from ghost_jax.cli import export, motion, student, train
 from ghost_jax.motion.clip import MotionFormatError
 from ghost_jax.robots.spec import RobotSpecError
 
@@ -28,9 +28,15 @@ class Motion:
 SUBCOMMANDS = {"motion": Motion, "eval": train.Eval, "export": export.Export,
                "play": export.Play}
 # Groups whose members each have their own dataclass: NAME MEMBER [ARGS...].
-GROUPS = {"train": {"teacher": (train.TrainTeacher, train.run_train)}}
+GROUPS = {
+    "train": {"teacher": (train.TrainTeacher, train.run_train),
+              "latent": (student.TrainLatent, student.run_train_latent),
+              "student": (student.TrainStudent, student.run_train_student)},
+    "student": {"eval": (student.EvalStudent, student.run_eval_student)},
+}
 # Benchmarks live in experiments/ (not in the package); their own parsers take the arguments.
-BENCHMARKS = {"env": "experiments.bench_env", "ppo": "experiments.bench_ppo"}
+BENCHMARKS = {"env": "experiments.bench_env", "ppo": "experiments.bench_ppo",
+              "student": "experiments.bench_student"}
 
 USER_ERRORS = (MotionFormatError, RobotSpecError, FileNotFoundError, ValueError, KeyError)
 

@@ -43,7 +43,7 @@ class TrainTeacher:
 
 @dataclasses.dataclass(frozen=True)
 class Eval:
-    """Evaluate a run's newest checkpoint on its clips (or --motions) in MJX."""
+    """Evaluate a teacher or student run's newest checkpoint on its clips (or --motions) in MJX."""
 
     run_dir: Annotated[Path, tyro.conf.Positional]
     motions: tuple[str, ...] = ()
@@ -94,8 +94,14 @@ def run_eval(cmd: Eval) -> int:
     import jax
 
     from ghost_jax.eval.mjx_eval import evaluate
+    from ghost_jax.runs import read_run_config, run_kind
     from ghost_jax.teacher import loop
 
+    if run_kind(read_run_config(cmd.run_dir)) == "student":
+        from ghost_jax.cli import student
+
+        return student.run_eval_student(student.EvalStudent(cmd.run_dir, cmd.motions,
+                                                            json=cmd.json))
     cfg, teacher, state, env = loop.load_run(cmd.run_dir)
     if cmd.motions:
         env = loop.build_env(cfg, cmd.motions)

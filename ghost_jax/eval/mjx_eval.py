@@ -15,10 +15,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from ghost_jax.envs.config import default_params, eval_params
-from ghost_jax.envs.tracking import TrackingEnv
-from ghost_jax.eval.metrics import FAIL_MPKPE
+from ghost_jax.envs.tracking import EnvState, TrackingEnv
+from ghost_jax.eval.metrics import FAIL_MPKPE, STEP_METRICS
 
 Policy = Callable[[jax.Array], jax.Array]  # raw actor obs (N, A_obs) -> action (N, A)
+# (batched env state (N,), control step () int32) -> action (N, A): policies that need more
+# than the actor observation (a student reads latents and its proprio history from the state).
+StatePolicy = Callable[[EnvState, jax.Array], jax.Array]
 
 
 def evaluation_env(env: TrackingEnv) -> TrackingEnv:
@@ -29,23 +32,31 @@ def evaluation_env(env: TrackingEnv) -> TrackingEnv:
     return env.replace(cfg=cfg)
 
 
-def rollout_clips(env: TrackingEnv, policy: Policy, key: jax.Array, num_steps: int) -> dict:
-    """Play all C clips in parallel for ``num_steps`` control steps; per-step records (T, C)."""
+def rollout_clips(env: TrackingEnv, policy: StatePolicy, key: jax.Array, num_steps: int) -> dict:
+    """Play all C clips in parallel from frame 0 for ``num_steps`` control steps.
+
+    Returns per-step records (T, C): the ``STEP_METRICS`` errors, done, termination, truncation.
+    """
     num_clips = env.lib.num_clips
     params = eval_params(default_params(num_clips))
     clips = jnp.arange(num_clips, dtype=jnp.int32)
     state = jax.vmap(env.reset_at, in_axes=(0, None, 0, None))(
         jax.random.split(key, num_clips), params, clips, jnp.float32(0.0))
 
-    def one(state, _):
-        nxt = jax.vmap(env.step, in_axes=(0, 0, None))(state, policy(state.obs.actor), params)
-        rec = {k: nxt.metrics[k] for k in ("error/mpjpe", "error/mpkpe", "error/mpkpe_local",
-                                           "error/vel")}
+    def one(carry, _):
+        state, t = carry
+        nxt = jax.vmap(env.step, in_axes=(0, 0, None))(state, policy(state, t), params)
+        rec = {k: nxt.metrics[k] for k in STEP_METRICS}
         rec.update(done=nxt.done, termination=nxt.termination, truncation=nxt.truncation)
-        return nxt, rec
+        return (nxt, t + 1), rec
 
-    _, records = jax.lax.scan(one, state, None, length=num_steps)
+    _, records = jax.lax.scan(one, (state, jnp.int32(0)), None, length=num_steps)
     return records
+
+
+def eval_steps(env: TrackingEnv) -> int:
+    """Control steps that play every clip of ``env.lib`` to its end."""
+    return int(np.max(np.asarray(env.lib.clip_length))) + 1
 
 
 def summarize(records: dict, clip_names: tuple[str, ...]) -> dict:
@@ -74,10 +85,12 @@ def summarize(records: dict, clip_names: tuple[str, ...]) -> dict:
 
 
 def evaluate(env: TrackingEnv, policy: Policy, key: jax.Array | None = None) -> dict:
-    """Evaluate ``policy`` on every clip of ``env.lib``; see ``summarize`` for the result."""
+    """Evaluate ``policy`` (of the actor observation) on every clip of ``env.lib``.
+
+    See ``summarize`` for the result; policies that read the env state use ``rollout_clips``.
+    """
     env = evaluation_env(env)
-    num_steps = int(np.max(np.asarray(env.lib.clip_length))) + 1
     key = jax.random.PRNGKey(0) if key is None else key
     run = jax.jit(rollout_clips, static_argnums=(1, 3))
-    records = run(env, policy, key, num_steps)
+    records = run(env, lambda state, _: policy(state.obs.actor), key, eval_steps(env))
     return summarize(records, env.lib.clip_names)

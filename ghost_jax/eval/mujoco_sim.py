@@ -4,6 +4,10 @@
 observation is built by the env's own functions (``physics.robot_kinematics`` on the MjData
 fields, ``observations.proprio_terms / reference_terms / history_terms``, ``ObsSpec.concat``)
 in one jitted JAX function on the CPU; the POLICY runs in NumPy (``PolicyFile.policy()``).
+A student file (``StudentFile``) plays its student instead: the clips are encoded to latents
+once, and each step it acts on the latent at the reference's current frame, the proprio
+history the observation code keeps (the env's ``state.info.history``) and DDIM noise x_T from
+a NumPy generator seeded by ``(Perturbation.seed, clip)``.
 Resets follow ``TrackingEnv.reset_at`` without noise, steps follow ``TrackingEnv.step``
 (clip, ``ctrl = q0 + s·a`` held for ``control_dt / physics_dt`` substeps, kinematics refreshed,
 the env's termination rules). ``evaluate_mujoco`` returns the same per-clip and overall metrics
@@ -36,7 +40,8 @@ from ghost_jax.envs.physics import PhysicsIds, RobotKinematics, physics_ids, rob
 from ghost_jax.envs.tracking import TERMINATION_METRICS
 from ghost_jax.eval.metrics import STEP_METRICS, step_metrics
 from ghost_jax.eval.mjx_eval import summarize
-from ghost_jax.export.policy_file import PolicyFile, PolicyFileError, load_policy_file
+from ghost_jax.export.policy_file import PolicyFile, PolicyFileError
+from ghost_jax.export.student_file import StudentFile, library_latents, policy_kind, read_policy
 from ghost_jax.motion.clip import MotionClip
 from ghost_jax.motion.library import (
     DEFAULT_FPS,
@@ -206,6 +211,8 @@ class MujocoRunner:
         if self.actor_spec != O.actor_spec(self.cfg, spec.num_joints):
             raise PolicyFileError(f"{name}: actor ObsSpec disagrees with its env config")
         self.policy = pf.policy()
+        self.student = pf.student() if isinstance(pf, StudentFile) else None
+        self.latents = library_latents(pf, lib) if self.student is not None else None
         self.q0 = np.asarray(pf.default_joint_pos, np.float64)
         self.scale = np.asarray(pf.action_scale, np.float64)
         self.joint_range = jnp.asarray(spec.joint_range, jnp.float32)
@@ -271,6 +278,7 @@ class MujocoRunner:
     def reset(self, clip: int, t: float = 0.0) -> np.ndarray:
         """Start ``clip`` at reference time ``t`` (``reset_at`` without noise); the first obs."""
         self.clip, self.time, self.start_time, self.steps = int(clip), float(t), float(t), 0
+        self.noise_rng = np.random.default_rng((self.perturb.seed, self.clip))
         d = self.data
         mujoco.mj_resetData(self.model, d)
         root_pos, root_quat, joint_pos, qvel = _reference_state(
@@ -298,8 +306,24 @@ class MujocoRunner:
 
     # ------------------------------------------------------------------- step
     def act(self, obs: np.ndarray | None = None) -> np.ndarray:
-        """The policy's action (J,) for ``obs`` (default: the current observation)."""
+        """The policy's action (J,) for ``obs`` (default: the current observation).
+
+        A student acts on the current latent and proprio history instead (``obs`` unused).
+        """
+        if self.student is not None:
+            return self.student_act()
         return np.asarray(self.policy(self.obs if obs is None else obs), np.float64)
+
+    def student_act(self) -> np.ndarray:
+        """The student's action (J,): latent (1, L) of the reference frame now (as
+        ``dagger.student_inputs``), proprio history (1, H·P), fresh x_T (1, J)."""
+        lib, c = self.lib, self.clip
+        frame = np.clip(np.round(np.float32(self.time) * np.float32(lib.fps)), 0,
+                        int(lib.clip_length[c]) - 1)
+        latent = self.latents[int(lib.clip_start[c]) + int(frame)][None]
+        proprio = np.asarray(self.history, np.float32).reshape(1, -1)
+        noise = self.noise_rng.standard_normal((1, self.pf.action_size), np.float32)
+        return np.asarray(self.student.act(latent, proprio, noise)[0], np.float64)
 
     def apply(self, action: np.ndarray) -> StepResult:
         """One control period with ``action`` (J,), as ``TrackingEnv.step`` without reset."""
@@ -394,11 +418,11 @@ def evaluate_mujoco(policy_file: PolicyFile | str | os.PathLike,
     """Every clip once from its first frame in CPU MuJoCo; ``mjx_eval.summarize``'s format.
 
     Returns ``{"overall": {...}, "clips": {name: {...}}}`` exactly as the MJX evaluation, plus
-    ``sim``, ``perturb`` (all settings), ``perturbed`` (the non-default ones), ``policy``,
-    ``control_dt`` and ``series`` (name -> ``mpkpe`` per step
-    (T,), ``cause`` of termination or None).
+    ``sim``, ``kind`` (``teacher`` or ``student``), ``perturb`` (all settings), ``perturbed``
+    (the non-default ones), ``policy``, ``control_dt`` and ``series`` (name -> ``mpkpe`` per
+    step (T,), ``cause`` of termination or None).
     """
-    pf = policy_file if isinstance(policy_file, PolicyFile) else load_policy_file(policy_file)
+    pf = policy_file if isinstance(policy_file, PolicyFile) else read_policy(policy_file)
     lib = motion_library(clips, pf.robot)
     runner = MujocoRunner(pf, lib, perturb)
     rollouts = [runner.rollout(c, max_steps) for c in range(lib.num_clips)]
@@ -413,7 +437,8 @@ def evaluate_mujoco(policy_file: PolicyFile | str | os.PathLike,
         records[k] = np.stack(cols, axis=1)  # (T, C)
     result = summarize(records, lib.clip_names)
     result.update(
-        sim="mujoco", policy=str(pf.path) if pf.path else None, perturb=perturb.to_dict(),
+        sim="mujoco", policy=str(pf.path) if pf.path else None, kind=policy_kind(pf),
+        perturb=perturb.to_dict(),
         perturbed=perturb.changed(),
         control_dt=pf.control_dt,
         series={name: {"mpkpe": [round(float(v), 5) for v in r["error/mpkpe"]],

@@ -8,14 +8,16 @@ only, 5 epochs × 4 minibatches). Early on the teacher can act instead with prob
 seeds kept in the state, so their actions are deterministic given the seed.
 
 ``make_dagger(cfg, env, teacher_policy)`` returns pure ``init`` / ``update`` / ``act``; latents
-(N_frames, L) in library order and the env are arguments of every compiled function.
+(N_frames, L) in library order, the env and the teacher's parameters are arguments of every
+compiled function (never constants baked into the program), so one compile serves any teacher
+of the same shapes.
 """
 
 from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
-from typing import Literal
+from typing import Any, Literal
 
 import jax
 import jax.numpy as jnp
@@ -29,7 +31,8 @@ from ghost_jax.student.mlp_student import MLPStudent
 from ghost_jax.student.sampler import ddim_sample
 from ghost_jax.student.schedule import cosine_schedule
 
-TeacherPolicy = Callable[[jax.Array], jax.Array]  # raw actor obs (N, O) -> action (N, A)
+# (teacher params pytree, raw actor obs (N, O)) -> deterministic action (N, A)
+TeacherPolicy = Callable[[Any, jax.Array], jax.Array]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -144,7 +147,7 @@ def make_dagger(cfg: StudentConfig, env: TrackingEnv, teacher_policy: TeacherPol
 
         return diffusion_loss(net_params, apply, sched, key, (latent, proprio), label)
 
-    def iteration(state: StudentState, env: TrackingEnv, latents: jax.Array):
+    def iteration(state: StudentState, env: TrackingEnv, latents: jax.Array, teacher: Any):
         env_params = default_params(env.lib.num_clips)
         frac = jnp.clip(state.iteration / max(cfg.beta_iterations, 1), 0.0, 1.0)
         beta = cfg.beta_start * (1.0 - frac) if cfg.beta_iterations else 0.0
@@ -154,7 +157,7 @@ def make_dagger(cfg: StudentConfig, env: TrackingEnv, teacher_policy: TeacherPol
             k_mix, k_noise = jax.random.split(key)
             latent, proprio = student_inputs(env, env_state, latents)
             latent = latent + cfg.latent_noise * jax.random.normal(k_noise, latent.shape)
-            label = teacher_policy(env_state.obs.actor)
+            label = teacher_policy(teacher, env_state.obs.actor)
             student = act(state.params, latent, proprio, state.seeds,
                           state.iteration * cfg.rollout_steps + t)
             use_teacher = jax.random.uniform(k_mix, (cfg.num_envs, 1)) < beta
@@ -201,8 +204,9 @@ def make_dagger(cfg: StudentConfig, env: TrackingEnv, teacher_policy: TeacherPol
         new = StudentState(params, opt_state, env_state, state.seeds, key, state.iteration + 1)
         return new, metrics
 
-    def update(state: StudentState, env: TrackingEnv, latents: jax.Array):
-        return jax.lax.scan(lambda s, _: iteration(s, env, latents), state, None,
+    def update(state: StudentState, env: TrackingEnv, latents: jax.Array, teacher: Any):
+        """``iterations_per_update`` DAgger iterations labelled by ``teacher`` (its params)."""
+        return jax.lax.scan(lambda s, _: iteration(s, env, latents, teacher), state, None,
                             length=cfg.iterations_per_update)
 
     return Dagger(cfg=cfg, init=init, update=update, act=act)

@@ -10,7 +10,6 @@ checkpoint stays the last good one.
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import json
 import time
@@ -19,8 +18,6 @@ from pathlib import Path
 import jax
 import numpy as np
 import orbax.checkpoint as ocp
-from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
-from tensorboardX import SummaryWriter
 
 from ghost_jax.envs.config import TrackingConfig
 from ghost_jax.envs.tracking import TrackingEnv, make_tracking_env
@@ -28,6 +25,7 @@ from ghost_jax.motion.builtin import builtin_clips
 from ghost_jax.motion.library import DEFAULT_FPS, build_library
 from ghost_jax.nets.actor_critic import config_from_dict, config_to_dict
 from ghost_jax.robots import load_robot
+from ghost_jax.runs import NonFiniteParams, RunLog
 from ghost_jax.teacher.train import (
     Teacher,
     TeacherConfig,
@@ -36,10 +34,6 @@ from ghost_jax.teacher.train import (
     make_train,
     params_finite,
 )
-
-
-class NonFiniteParams(RuntimeError):
-    """The network parameters became NaN/inf; the newest checkpoint is the last good one."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -97,7 +91,7 @@ def build_env(cfg: RunConfig, motions: tuple[str, ...] | None = None) -> Trackin
     return make_tracking_env(spec, build_library(clips, spec, DEFAULT_FPS), cfg.env)
 
 
-def _saved(state: TrainState) -> dict:
+def checkpoint_tree(state: TrainState) -> dict:
     """The parts of the train state a checkpoint keeps (env states are re-sampled)."""
     return {"ppo": state.ppo, "actor_norm": state.actor_norm, "critic_norm": state.critic_norm,
             "sampler": state.sampler, "env_params": state.env_params, "cat": state.cat,
@@ -110,7 +104,7 @@ def restore_latest(ckpt_dir: Path, template: TrainState) -> TrainState | None:
         step = mgr.latest_step()
         if step is None:
             return None
-        abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, _saved(template))
+        abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, checkpoint_tree(template))
         restored = mgr.restore(step, args=ocp.args.StandardRestore(abstract))
     return template.replace(**restored)
 
@@ -158,14 +152,8 @@ def train(cfg: RunConfig, run_dir: Path, resume: bool = False, log=print) -> Tra
     first = int(state.iteration) // per_update
     total = cfg.num_updates()
     options = ocp.CheckpointManagerOptions(max_to_keep=cfg.keep)
-    writer = SummaryWriter(str(run_dir / "tb"))
-    csv_path = run_dir / "metrics.csv"
-    fields: list[str] | None = None
-    with ocp.CheckpointManager(ckpt_dir, options=options) as mgr, Progress(
-        TextColumn("[bold]teacher"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
-        TextColumn("{task.fields[info]}"), TimeElapsedColumn(), transient=False,
-    ) as bar:
-        task = bar.add_task("train", total=total, completed=first, info="compiling...")
+    with ocp.CheckpointManager(ckpt_dir, options=options) as mgr, RunLog(
+            run_dir, "teacher", total, first, resume) as run_log:
         for u in range(first, total):
             tu = time.time()
             new_state, metrics = update(state, hyper, env)
@@ -180,26 +168,15 @@ def train(cfg: RunConfig, run_dir: Path, resume: bool = False, log=print) -> Tra
             row.update(iteration=iteration, env_steps=env_steps, wall_s=time.time() - t0,
                        steps_per_s=per_update * cfg.teacher.steps_per_iteration
                        / (time.time() - tu))
-            for k, v in row.items():
-                writer.add_scalar(k, v, env_steps)
-            if fields is None:
-                fields = sorted(row)
-                new_file = not csv_path.exists() or not resume
-                with csv_path.open("w" if new_file else "a", newline="") as f:
-                    if new_file:
-                        csv.DictWriter(f, fields).writeheader()
-            with csv_path.open("a", newline="") as f:
-                csv.DictWriter(f, fields, extrasaction="ignore").writerow(row)
-            info = (f"{row['steps_per_s']:,.0f} steps/s  fail {row['episode/failure_rate']:.2f}"
-                    f"  reward {row['train/reward']:.2f}")
-            bar.update(task, advance=1, info=info)
+            run_log.write(row, f"{row['steps_per_s']:,.0f} steps/s  "
+                               f"fail {row['episode/failure_rate']:.2f}  "
+                               f"reward {row['train/reward']:.2f}")
             out_of_time = cfg.max_minutes is not None and time.time() - t0 > 60 * cfg.max_minutes
             if (u + 1) % cfg.checkpoint_every == 0 or u + 1 == total or out_of_time:
-                mgr.save(iteration, args=ocp.args.StandardSave(_saved(state)))
+                mgr.save(iteration, args=ocp.args.StandardSave(checkpoint_tree(state)))
             if out_of_time:
                 log(f"stopping at the {cfg.max_minutes} min budget (iteration {iteration}); "
                     "continue with --resume")
                 break
         mgr.wait_until_finished()
-    writer.close()
     return state

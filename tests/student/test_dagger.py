@@ -28,21 +28,21 @@ def setup():
                                 env.actor_spec.size, env.critic_spec.size, env.action_size)
     t_params = teacher.init(jax.random.PRNGKey(1))
 
-    def teacher_policy(obs):
-        return teacher.actor_apply(t_params, obs)[0]
+    def teacher_policy(params, obs):
+        return teacher.actor_apply(params, obs)[0]
 
-    return env, latents, teacher_policy
+    return env, latents, teacher_policy, t_params
 
 
 @pytest.mark.parametrize("kind", ["diffusion", pytest.param("mlp", marks=pytest.mark.slow)])
 def test_two_dagger_iterations(setup, kind):
-    env, latents, teacher_policy = setup
+    env, latents, teacher_policy, t_params = setup
     cfg = StudentConfig(kind=kind, num_envs=4, rollout_steps=4, num_epochs=1, num_minibatches=2,
                         iterations_per_update=2, width=32, depth=2, mlp_hidden=(32,),
                         beta_start=0.5, beta_iterations=2)
     dagger = make_dagger(cfg, env, teacher_policy)
     state = jax.jit(dagger.init)(jax.random.PRNGKey(2), env, latents)
-    state, metrics = jax.jit(dagger.update)(state, env, latents)
+    state, metrics = jax.jit(dagger.update)(state, env, latents, t_params)
     assert int(state.iteration) == 2
     for name in ("student/loss", "student/action_mse", "train/reward"):
         assert np.all(np.isfinite(np.asarray(metrics[name]))), name

@@ -1,0 +1,87 @@
+#!/usr/bin/env bash
+# One scripted GPU call: distil a teacher run into the diffusion and the MLP student (DAgger),
+# evaluate both in MJX (with the latent-noise sweep σ = 0 … 0.5) and in CPU MuJoCo, and write
+# student_distill.json (+ noise_sweep.png) into $OUT.
+#
+# Needs the teacher run that experiments/gpu_teacher.sh returns (teacher_run.tgz) and its clip,
+# both in .data/ (git-ignored, never committed); carry [".whl", ".data"]:
+#   GHOST_JAX_COMMIT=<sha> MINUTES=3 bash experiments/gpu_student.sh
+# MINUTES is each student's wall-clock budget (compile included); LOCAL=1 runs it here (CPU)
+# as a smoke test of the script, with NUM_ENVS small.
+set -uo pipefail
+if [ -z "${LOCAL:-}" ]; then
+  python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target "$PWD/.site" \
+    .whl/*.whl && export PYTHONPATH="$PWD/.site:$PWD" PYTHONUNBUFFERED=1 || exit 1
+fi
+OUT="${OUT:-$PWD/experiments/results}"
+CLIP="${CLIP:-.data/J_ShortDance16_JazzWalk.csv.gz}"
+MINUTES="${MINUTES:-3}"
+NUM_ENVS="${NUM_ENVS:-4096}"
+nvidia-smi -L 2>/dev/null
+tar xzf .data/teacher_run.tgz || { echo "no .data/teacher_run.tgz (run gpu_teacher.sh first)"; exit 1; }
+TEACHER=runs/teacher_single_clip
+gj() { python3 -m ghost_jax.cli.main "$@" 2>&1 | grep -v "Failed to import"; }
+
+gj train latent --out runs/latent --motions "$CLIP" --fps 60 --steps "${LATENT_STEPS:-3000}" | tail -2
+for kind in diffusion mlp; do
+  gj train student --teacher "$TEACHER" --latent runs/latent --out "runs/student_$kind" \
+    --kind "$kind" --num-envs "$NUM_ENVS" --steps 2000000000 --minutes "$MINUTES" \
+    --iterations-per-update "${ITERS_PER_UPDATE:-10}" --checkpoint-every 10 --noise-sweep | tail -12
+done
+# Sim-to-sim: the teacher and both students exported and played in CPU MuJoCo on the clip.
+gj export "$TEACHER" runs/teacher.npz | tail -1
+for who in teacher student_diffusion student_mlp; do
+  [ "$who" = teacher ] || gj export "runs/$who" "runs/$who.npz" | tail -1
+  python3 -m ghost_jax.cli.main eval "runs/$who.npz" --sim mujoco --motions "$CLIP" --json \
+    > "runs/${who}_mujoco.json" 2> "runs/${who}_mujoco.err" || tail -2 "runs/${who}_mujoco.err"
+done
+python3 - "$OUT" <<'PY'
+import datetime, json, os, sys
+from pathlib import Path
+out = Path(sys.argv[1])
+pick = lambda o: {k: o[k] for k in ("success", "e_mpjpe", "e_mpkpe", "e_mpkpe_local")}
+def load(p):
+    try:
+        return json.loads(Path(p).read_text())
+    except (OSError, ValueError) as err:
+        print(f"missing {p}: {err}")
+        return None
+def sim(who, mjx_eval):
+    mj = load(f"runs/{who}_mujoco.json")
+    return {"mjx": pick(mjx_eval["overall"]) if mjx_eval else None,
+            "mujoco": pick(mj["overall"]) if mj else None}
+import jax
+rec = {"device": jax.devices()[0].device_kind, "date": datetime.date.today().isoformat(),
+       "commit": os.environ.get("GHOST_JAX_COMMIT", "unknown"),
+       "command": f"MINUTES={os.environ.get('MINUTES', '3')} bash experiments/gpu_student.sh",
+       "teacher": sim("teacher", load("runs/teacher_single_clip/eval.json"))}
+sweeps = []
+for kind in ("diffusion", "mlp"):
+    run = Path(f"runs/student_{kind}")
+    cfg, ev, sweep = (load(run / n) for n in ("config.json", "eval.json", "noise_sweep.json"))
+    rows = (run / "metrics.csv").read_text().splitlines() if (run / "metrics.csv").exists() else []
+    rec[kind] = {**sim(f"student_{kind}", ev), "config": cfg and cfg["student"],
+                 "iterations": ev and ev.get("iteration"), "env_steps": ev and ev.get("env_steps"),
+                 "metrics_rows": max(len(rows) - 1, 0)}
+    if sweep:
+        sweeps += [{"student": kind, "sigma": r["sigma"], **pick(r["overall"])}
+                   for r in sweep["results"]]
+rec["noise_sweep"] = sweeps
+(out / "student_distill.json").write_text(json.dumps(rec, indent=1))
+print(json.dumps({k: rec[k] for k in ("teacher", "diffusion", "mlp")}, default=str)[:3000])
+if sweeps:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(5, 3.5))
+    for kind in ("diffusion", "mlp"):
+        pts = [(r["sigma"], r["success"]) for r in sweeps if r["student"] == kind]
+        ax.plot(*zip(*pts), marker="o", label=f"{kind} student")
+    ax.set(xlabel="latent noise σ", ylabel="MJX success", ylim=(-0.02, 1.02),
+           title="student robustness to latent noise")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / "noise_sweep.png", dpi=120)
+PY
+cp runs/student_diffusion/metrics.csv "$OUT/student_diffusion_metrics.csv" 2>/dev/null
+cp runs/student_mlp/metrics.csv "$OUT/student_mlp_metrics.csv" 2>/dev/null

@@ -1,0 +1,101 @@
+"""Run directories, shared by every training loop (teacher, latent, student).
+
+A run directory holds ``config.json`` (its ``kind``: teacher configs predate the key and are
+recognised by their ``teacher`` section), ``checkpoints/`` (orbax), ``metrics.csv`` and
+TensorBoard events in ``tb/``. ``RunLog`` writes the last two and draws the console progress
+bar, so each loop keeps only its own logic.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from collections.abc import Callable
+from pathlib import Path
+from types import TracebackType
+
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+from tensorboardX import SummaryWriter
+
+Log = Callable[[str], None]
+
+
+class NonFiniteParams(RuntimeError):
+    """The network parameters became NaN/inf; the newest checkpoint is the last good one."""
+
+
+def read_run_config(run_dir: Path) -> dict:
+    """``run_dir/config.json`` as a dict; a clear error when the directory is not a run."""
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise FileNotFoundError(f"{run_dir}: no such run directory")
+    path = run_dir / "config.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"{run_dir}: no config.json (not a run directory)")
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{path}: not valid JSON ({err})") from None
+
+
+def run_kind(config: dict) -> str:
+    """``teacher``, ``latent`` or ``student`` (teacher configs carry no ``kind`` key)."""
+    if "kind" in config:
+        return str(config["kind"])
+    return "teacher" if "teacher" in config else "unknown"
+
+
+def expect_kind(run_dir: Path, kind: str) -> dict:
+    """The run's config, or a ValueError naming what the directory holds instead."""
+    config = read_run_config(run_dir)
+    found = run_kind(config)
+    if found != kind:
+        raise ValueError(f"{run_dir}: a {found} run, expected a {kind} run")
+    return config
+
+
+class RunLog:
+    """``metrics.csv`` + TensorBoard scalars + a rich progress bar, as a context manager.
+
+    Args:
+      run_dir: the run directory (``metrics.csv`` and ``tb/`` go there).
+      name: the progress bar's label.
+      total, first: updates in the whole run and the one this call starts from.
+      resume: append to an existing ``metrics.csv`` (else start a new one).
+    """
+
+    def __init__(self, run_dir: Path, name: str, total: int, first: int, resume: bool) -> None:
+        self.csv_path = Path(run_dir) / "metrics.csv"
+        self._writer = SummaryWriter(str(Path(run_dir) / "tb"))
+        self._new_csv = not (resume and self.csv_path.exists())
+        self._fields: list[str] | None = None
+        self._bar = Progress(
+            TextColumn(f"[bold]{name}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
+            TextColumn("{task.fields[info]}"), TimeElapsedColumn(), transient=False,
+        )
+        self._task = self._bar.add_task(name, total=total, completed=first, info="compiling...")
+
+    def __enter__(self) -> RunLog:
+        self._bar.__enter__()
+        return self
+
+    def __exit__(self, kind: type[BaseException] | None, err: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self._bar.__exit__(kind, err, tb)
+        self._writer.close()
+
+    def write(self, row: dict[str, float], info: str) -> None:
+        """One update's scalars (keyed by ``row["env_steps"]`` in TensorBoard) and bar text.
+
+        The CSV's columns are the first row's; later rows fill those columns.
+        """
+        for k, v in row.items():
+            self._writer.add_scalar(k, v, row["env_steps"])
+        if self._fields is None:
+            self._fields = sorted(row)
+            if self._new_csv:
+                with self.csv_path.open("w", newline="") as f:
+                    csv.DictWriter(f, self._fields).writeheader()
+        with self.csv_path.open("a", newline="") as f:
+            csv.DictWriter(f, self._fields, extrasaction="ignore").writerow(row)
+        self._bar.update(self._task, advance=1, info=info)

@@ -1,0 +1,273 @@
+"""The thin Python loop around compiled DAgger: a teacher run and a latent run make a student.
+
+A student run directory holds ``config.json`` (``kind: student``, the ``StudentConfig``, the
+teacher and latent run directories as absolute paths, motions, budget), ``checkpoints/``
+(orbax: student parameters, optimiser state, per-env DDIM seeds, key and iteration; env
+states are not kept, a resumed run starts from fresh resets), ``metrics.csv``, TensorBoard
+event files (``tb/``) and, after evaluation, ``eval.json`` / ``noise_sweep.json``.
+
+The env is the teacher run's (its ``TrackingConfig``, so the teacher's actor observation and the
+student's proprio history match; its motions unless ``motions`` is given). Latents are encoded
+once per library with the latent run's autoencoder, so a student can be trained or evaluated
+on clips the autoencoder never saw, as long as the feature layout (joints, tracked bodies,
+frame rate) is the same. Parameters that turn non-finite stop the run without being saved.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import orbax.checkpoint as ocp
+
+from ghost_jax.conditioning.latent_run import check_latent_fits, load_latent_run
+from ghost_jax.conditioning.motion_ae import encode_library
+from ghost_jax.envs.tracking import TrackingEnv
+from ghost_jax.runs import (
+    Log,
+    NonFiniteParams,
+    RunLog,
+    expect_kind,
+    read_run_config,
+    run_kind,
+)
+from ghost_jax.student.dagger import Dagger, StudentConfig, StudentState, make_dagger
+from ghost_jax.teacher.loop import RunConfig, build_env, load_run, run_config_from_dict
+
+KIND = "student"
+
+
+@dataclasses.dataclass(frozen=True)
+class StudentRunConfig:
+    """What a student run is made of (``config.json``).
+
+    Attributes:
+      student: the DAgger settings (network, rollout, β schedule, latent noise).
+      teacher_run, latent_run: run directories of the teacher and of the motion AE.
+      motions: motion files to train on; empty: the teacher run's motions.
+      motion_fps: frame rate of ``motions`` files that carry none.
+      total_steps: environment steps (rounded up to whole updates).
+      checkpoint_every: updates between checkpoints; keep: checkpoints kept.
+      max_minutes: wall-clock budget of this call (checkpoint, then stop).
+    """
+
+    student: StudentConfig
+    teacher_run: str
+    latent_run: str
+    motions: tuple[str, ...] = ()
+    motion_fps: float | None = None
+    seed: int = 0
+    total_steps: int = 1_000_000
+    checkpoint_every: int = 5
+    keep: int = 3
+    max_minutes: float | None = None
+
+    @property
+    def steps_per_iteration(self) -> int:
+        return self.student.num_envs * self.student.rollout_steps
+
+    def num_updates(self) -> int:
+        per_update = self.steps_per_iteration * self.student.iterations_per_update
+        return max(1, -(-self.total_steps // per_update))
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class StudentRun:
+    """A trained student, loaded for acting (``load_student_run``).
+
+    ``dagger.act`` is usable; ``dagger.update`` is not (no teacher is loaded).
+    ``latents`` (N_frames, L) are those of ``env.lib``, in library order.
+    """
+
+    cfg: StudentRunConfig
+    dagger: Dagger
+    params: dict
+    iteration: int
+    env: TrackingEnv
+    latents: jax.Array
+
+
+def check_config(cfg: StudentRunConfig) -> None:
+    """ValueError for settings that cannot compile (minibatch split, sampler steps)."""
+    s = cfg.student
+    if s.kind not in ("diffusion", "mlp"):
+        raise ValueError(f"student kind {s.kind!r}: expected diffusion or mlp")
+    samples = s.num_envs * s.rollout_steps
+    if min(s.num_envs, s.rollout_steps, s.num_minibatches, s.num_epochs) < 1:
+        raise ValueError("num_envs, rollout_steps, num_epochs and num_minibatches must be >= 1")
+    if samples % s.num_minibatches:
+        raise ValueError(f"num_envs x rollout_steps = {samples} samples do not split into "
+                         f"{s.num_minibatches} minibatches")
+    if s.kind == "diffusion" and not 1 <= s.ddim_steps <= s.diffusion_steps:
+        raise ValueError(f"need 1 <= ddim steps ({s.ddim_steps}) <= diffusion steps "
+                         f"({s.diffusion_steps})")
+
+
+def config_to_dict(cfg: StudentRunConfig) -> dict:
+    return json.loads(json.dumps({"kind": KIND, **dataclasses.asdict(cfg)}))
+
+
+def config_from_dict(d: dict) -> StudentRunConfig:
+    s = dict(d["student"], mlp_hidden=tuple(d["student"]["mlp_hidden"]))
+    rest = {k: v for k, v in d.items() if k not in ("kind", "student")}
+    return StudentRunConfig(student=StudentConfig(**s), **{**rest,
+                                                           "motions": tuple(rest["motions"])})
+
+
+def _teacher_config(cfg: StudentRunConfig) -> RunConfig:
+    return run_config_from_dict(expect_kind(Path(cfg.teacher_run), "teacher"))
+
+
+def student_env(
+    cfg: StudentRunConfig, teacher_cfg: RunConfig, motions: tuple[str, ...] = (),
+    fps: float | None = None, log: Log = print,
+) -> tuple[TrackingEnv, jax.Array]:
+    """The env (teacher run's task, ``motions`` or the run's or the teacher's clips) and its
+    latents (N_frames, L), after checking that the latent run fits its feature layout."""
+    latent_cfg = expect_kind(Path(cfg.latent_run), "latent")
+    if latent_cfg["robot"] != teacher_cfg.robot:
+        raise ValueError(f"{cfg.latent_run}: latent run for robot {latent_cfg['robot']!r}, "
+                         f"the teacher run is for {teacher_cfg.robot!r}")
+    motions, fps = (motions, fps) if motions else (cfg.motions, cfg.motion_fps)
+    if motions:
+        env = build_env(dataclasses.replace(teacher_cfg, motion_fps=fps), motions)
+    else:
+        env = build_env(teacher_cfg)
+    check_latent_fits(latent_cfg, env.lib, cfg.latent_run)
+    if tuple(latent_cfg["clips"]) != env.lib.clip_names:
+        log("note: the motion AE was trained on other clips; encoding this env's clips with it")
+    ae, ae_params = load_latent_run(Path(cfg.latent_run))
+    return env, encode_library(ae, ae_params, env.lib)
+
+
+def _saved(state: StudentState) -> dict:
+    """What a checkpoint keeps (env states are re-sampled on resume)."""
+    return {"params": state.params, "opt_state": state.opt_state, "seeds": state.seeds,
+            "key": state.key, "iteration": state.iteration}
+
+
+def restore_latest(ckpt_dir: Path, template: StudentState) -> dict | None:
+    """The newest checkpoint's ``_saved`` dict, shaped like ``template`` (None if none).
+
+    ``template`` may be abstract (``jax.eval_shape`` of ``dagger.init``).
+    """
+    if not ckpt_dir.is_dir():
+        return None
+    with ocp.CheckpointManager(ckpt_dir.resolve()) as mgr:
+        step = mgr.latest_step()
+        if step is None:
+            return None
+        abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, _saved(template))
+        return mgr.restore(step, args=ocp.args.StandardRestore(abstract))
+
+
+@jax.jit
+def params_finite(params: dict) -> jax.Array:
+    """() bool: every leaf of ``params`` is finite."""
+    return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(params)]))
+
+
+def _no_teacher(params: object, obs: jax.Array) -> jax.Array:
+    raise RuntimeError("a loaded student run has no teacher: train with train_student")
+
+
+def load_student_run(
+    run_dir: Path, motions: tuple[str, ...] = (), fps: float | None = None, log: Log = print
+) -> StudentRun:
+    """A student run's newest checkpoint, its env (its clips, or ``motions``) and latents."""
+    run_dir = Path(run_dir)
+    cfg = config_from_dict(expect_kind(run_dir, KIND))
+    env, latents = student_env(cfg, _teacher_config(cfg), motions, fps, log)
+    dagger = make_dagger(cfg.student, env, _no_teacher)
+    template = jax.eval_shape(dagger.init, jax.random.PRNGKey(cfg.seed), env, latents)
+    saved = restore_latest(run_dir / "checkpoints", template)
+    if saved is None:
+        raise FileNotFoundError(f"{run_dir}: no checkpoint to evaluate")
+    return StudentRun(cfg=cfg, dagger=dagger, params=saved["params"],
+                      iteration=int(saved["iteration"]), env=env, latents=latents)
+
+
+def _check_out_dir(run_dir: Path, resume: bool) -> None:
+    if not (run_dir / "config.json").exists():
+        return
+    kind = run_kind(read_run_config(run_dir))
+    if kind != KIND:
+        raise ValueError(f"{run_dir}: holds a {kind} run; choose another --out")
+    if not resume and (run_dir / "checkpoints").is_dir() and any(
+            (run_dir / "checkpoints").iterdir()):
+        raise ValueError(f"{run_dir}: already holds a student run: pass --resume to continue "
+                         "it, or choose another --out")
+
+
+def train_student(
+    cfg: StudentRunConfig, run_dir: Path, resume: bool = False, log: Log = print
+) -> StudentState:
+    """Distil the teacher into a student in ``run_dir`` (or continue it); the final state."""
+    run_dir = Path(run_dir)
+    _check_out_dir(run_dir, resume)
+    config_path = run_dir / "config.json"
+    if resume and config_path.exists():
+        given = (str(Path(cfg.teacher_run).resolve()), str(Path(cfg.latent_run).resolve()))
+        cfg = dataclasses.replace(config_from_dict(expect_kind(run_dir, KIND)),
+                                  total_steps=cfg.total_steps, max_minutes=cfg.max_minutes)
+        if given != (cfg.teacher_run, cfg.latent_run):
+            log(f"note: resuming with the run's own teacher ({cfg.teacher_run}) and latent "
+                f"({cfg.latent_run}) runs")
+    cfg = dataclasses.replace(cfg, teacher_run=str(Path(cfg.teacher_run).resolve()),
+                              latent_run=str(Path(cfg.latent_run).resolve()))
+    check_config(cfg)
+    teacher_cfg = _teacher_config(cfg)
+    env, latents = student_env(cfg, teacher_cfg, log=log)
+    _, teacher, teacher_state, _ = load_run(Path(cfg.teacher_run))
+
+    def teacher_policy(params: tuple, obs: jax.Array) -> jax.Array:
+        return teacher.policy(*params, obs)
+
+    teacher_params = (teacher_state.ppo.params, teacher_state.actor_norm)
+
+    run_dir.mkdir(parents=True, exist_ok=True)
+    config_path.write_text(json.dumps(config_to_dict(cfg), indent=1))
+    dagger = make_dagger(cfg.student, env, teacher_policy)
+    t0 = time.time()
+    state = jax.jit(dagger.init)(jax.random.PRNGKey(cfg.seed), env, latents)
+    ckpt_dir = (run_dir / "checkpoints").resolve()
+    if resume:
+        restored = restore_latest(ckpt_dir, state)
+        if restored is not None:
+            state = state.replace(**restored)
+            log(f"resumed from iteration {int(state.iteration)}")
+    update = jax.jit(dagger.update, donate_argnums=(0,))
+    per_update = cfg.student.iterations_per_update
+    first, total = int(state.iteration) // per_update, cfg.num_updates()
+    options = ocp.CheckpointManagerOptions(max_to_keep=cfg.keep)
+    with ocp.CheckpointManager(ckpt_dir, options=options) as mgr, RunLog(
+            run_dir, "student", total, first, resume) as run_log:
+        for u in range(first, total):
+            tu = time.time()
+            new_state, metrics = update(state, env, latents, teacher_params)
+            if not bool(params_finite(new_state.params)):
+                raise NonFiniteParams(
+                    f"student parameters became non-finite at update {u}; newest checkpoint kept")
+            state = new_state
+            iteration = int(state.iteration)
+            env_steps = iteration * cfg.steps_per_iteration
+            row = {k: float(np.mean(np.asarray(v))) for k, v in metrics.items()}
+            row.update(iteration=iteration, env_steps=env_steps, wall_s=time.time() - t0,
+                       steps_per_s=per_update * cfg.steps_per_iteration / (time.time() - tu))
+            run_log.write(row, f"{row['steps_per_s']:,.0f} steps/s  action mse "
+                               f"{row['student/action_mse']:.4f}  fail "
+                               f"{row['episode/failure_rate']:.2f}")
+            out_of_time = cfg.max_minutes is not None and time.time() - t0 > 60 * cfg.max_minutes
+            if (u + 1) % cfg.checkpoint_every == 0 or u + 1 == total or out_of_time:
+                mgr.save(iteration, args=ocp.args.StandardSave(_saved(state)))
+            if out_of_time:
+                log(f"stopping at the {cfg.max_minutes} min budget (iteration {iteration}); "
+                    "continue with --resume")
+                break
+        mgr.wait_until_finished()
+    return state
