@@ -17,8 +17,7 @@
 # BENCH_COMPILE_WORKERS override the defaults.
 set -uo pipefail
 
-python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target "$PWD/.site" .whl/*.whl \
-  && export PYTHONPATH="$PWD/.site:$PWD" PYTHONUNBUFFERED=1 || exit 1
+source experiments/device_setup.sh
 export XLA_PYTHON_CLIENT_MEM_FRACTION="${XLA_PYTHON_CLIENT_MEM_FRACTION:-0.90}"
 
 OUT="${OUT:-$PWD/experiments/results}"

@@ -9,10 +9,7 @@
 # MINUTES is each student's wall-clock budget (compile included); LOCAL=1 runs it here (CPU)
 # as a smoke test of the script, with NUM_ENVS small.
 set -uo pipefail
-if [ -z "${LOCAL:-}" ]; then
-  python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target "$PWD/.site" \
-    .whl/*.whl && export PYTHONPATH="$PWD/.site:$PWD" PYTHONUNBUFFERED=1 || exit 1
-fi
+source experiments/device_setup.sh  # LOCAL=1: a smoke run here (CPU, installed venv)
 OUT="${OUT:-$PWD/experiments/results}"
 CLIP="${CLIP:-.data/J_ShortDance16_JazzWalk.csv.gz}"
 MINUTES="${MINUTES:-3}"

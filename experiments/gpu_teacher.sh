@@ -3,11 +3,7 @@
 # Carry [".whl", ".data"]; .data/ holds the clip (copied from ../shared/data, never committed).
 # Writes metrics.csv, eval.json, config.json and teacher_single_clip.json into $OUT.
 set -uo pipefail
-# LOCAL=1 runs it here (CPU, installed venv) as a smoke test of the script itself.
-if [ -z "${LOCAL:-}" ]; then
-  python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target "$PWD/.site" \
-    .whl/*.whl && export PYTHONPATH="$PWD/.site:$PWD" PYTHONUNBUFFERED=1 || exit 1
-fi
+source experiments/device_setup.sh  # LOCAL=1: a smoke run here (CPU, installed venv)
 OUT="${OUT:-$PWD/experiments/results}"
 CLIP="${CLIP:-.data/J_ShortDance16_JazzWalk.csv.gz}"
 MINUTES="${MINUTES:-7}"

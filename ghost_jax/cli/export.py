@@ -75,7 +75,7 @@ class SimEval:
 
 def is_student_run(run_dir: Path) -> bool:
     """Whether ``run_dir/config.json`` says ``"kind": "student"``."""
-    from ghost_jax.conditioning.latent_run import read_run_config, run_kind
+    from ghost_jax.runs import read_run_config, run_kind
 
     return run_kind(read_run_config(run_dir)) == "student"
 
@@ -123,10 +123,11 @@ def run_export(cmd: Export) -> int:
 
 def run_play(cmd: Play) -> int:
     from ghost_jax.eval import mujoco_sim
+    from ghost_jax.motion.library import load_clips
     from ghost_jax.robots import load_robot
 
     pf = resolve_policy(cmd.policy)
-    clips = mujoco_sim.load_clips((cmd.motion,), load_robot(pf.robot))
+    clips = load_clips(load_robot(pf.robot), (cmd.motion,))
     runner = mujoco_sim.MujocoRunner(pf, mujoco_sim.motion_library(clips, pf.robot))
     from ghost_jax.eval.video import NoGLBackend, record, view
 
@@ -157,6 +158,7 @@ def run_play(cmd: Play) -> int:
 def run_sim_eval(cmd: SimEval) -> int:
     from ghost_jax.eval import mujoco_sim
     from ghost_jax.eval.report import write_report
+    from ghost_jax.motion.library import load_clips
     from ghost_jax.robots import load_robot
 
     pf = resolve_policy(cmd.policy_or_run)
@@ -164,7 +166,7 @@ def run_sim_eval(cmd: SimEval) -> int:
         push_interval=cmd.push_interval, friction_scale=cmd.friction_scale,
         mass_scale=cmd.mass_scale, obs_noise=cmd.obs_noise, action_latency=cmd.action_latency,
         seed=cmd.seed)
-    clips = mujoco_sim.load_clips(_motions(pf, cmd.motions), load_robot(pf.robot))
+    clips = load_clips(load_robot(pf.robot), _motions(pf, cmd.motions))
     result = mujoco_sim.evaluate_mujoco(pf, clips, perturb)
     src = Path(cmd.policy_or_run)
     mjx = _mjx_overall(src, result)

@@ -6,9 +6,11 @@ import dataclasses
 import json
 import sys
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import Annotated
 
 import tyro
+
+from ghost_jax.student.dagger import StudentConfig
 
 
 @dataclasses.dataclass(frozen=True)
@@ -46,30 +48,13 @@ class TrainStudent:
     """Latent run directory (``ghost-jax train latent``)."""
     out: Path
     """Student run directory (config, checkpoints, metrics.csv, TensorBoard)."""
-    kind: Literal["diffusion", "mlp"] = "diffusion"
+    student: Annotated[StudentConfig, tyro.conf.arg(name="")] = StudentConfig()
+    """The student and its DAgger settings (flags without prefix: --kind, --num-envs, ...)."""
     motions: tuple[str, ...] = ()
     """Motion files to train on; empty: the teacher run's motions."""
     fps: float | None = None
-    num_envs: int = 4096
     steps: int = 50_000_000
     """Total environment steps (rounded up to whole updates)."""
-    rollout_steps: int = 24
-    iterations_per_update: int = 10
-    num_epochs: int = 5
-    num_minibatches: int = 4
-    width: int = 256
-    depth: int = 4
-    mlp_hidden: tuple[int, ...] = (512, 256, 128)
-    """Hidden widths of the MLP student."""
-    diffusion_steps: int = 50
-    ddim_steps: int = 2
-    learning_rate: float = 1e-4
-    beta_start: float = 0.0
-    """Probability that the teacher acts at the start (β-mixture), linearly 0 after ..."""
-    beta_iterations: int = 0
-    """... this many iterations."""
-    latent_noise: float = 0.0
-    """Std of Gaussian noise on the latents during training."""
     seed: int = 0
     checkpoint_every: int = 5
     minutes: float | None = None
@@ -118,18 +103,9 @@ def run_train_latent(cmd: TrainLatent) -> int:
 
 def run_train_student(cmd: TrainStudent) -> int:
     from ghost_jax.student import loop
-    from ghost_jax.student.dagger import StudentConfig
 
-    student = StudentConfig(
-        kind=cmd.kind, num_envs=cmd.num_envs, rollout_steps=cmd.rollout_steps,
-        num_epochs=cmd.num_epochs, num_minibatches=cmd.num_minibatches,
-        iterations_per_update=cmd.iterations_per_update, width=cmd.width, depth=cmd.depth,
-        mlp_hidden=cmd.mlp_hidden, diffusion_steps=cmd.diffusion_steps,
-        ddim_steps=cmd.ddim_steps, learning_rate=cmd.learning_rate,
-        beta_start=cmd.beta_start, beta_iterations=cmd.beta_iterations,
-        latent_noise=cmd.latent_noise)
     cfg = loop.StudentRunConfig(
-        student=student, teacher_run=str(cmd.teacher), latent_run=str(cmd.latent),
+        student=cmd.student, teacher_run=str(cmd.teacher), latent_run=str(cmd.latent),
         motions=cmd.motions, motion_fps=cmd.fps, seed=cmd.seed, total_steps=cmd.steps,
         checkpoint_every=cmd.checkpoint_every, max_minutes=cmd.minutes)
     loop.train_student(cfg, cmd.out, resume=cmd.resume)

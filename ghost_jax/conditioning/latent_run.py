@@ -14,7 +14,7 @@ A latent run directory holds
   that ``ghost-jax play --motion FILE`` and ``ghost-jax motion inspect`` read; ``preview.json``
   gives the mean decoded-vs-reference errors.
 
-The library is built from ``motions`` by the teacher's loader (``teacher.loop.load_clips``,
+The library is built from ``motions`` by the teacher's loader (``motion.library.load_clips``,
 the built-in set when empty) at the control rate, so latent frame i is library frame i.
 """
 
@@ -43,7 +43,7 @@ from ghost_jax.conditioning.motion_ae import (
 )
 from ghost_jax.motion.clip import MotionClip
 from ghost_jax.motion.kinematics import rotation_to_wxyz
-from ghost_jax.motion.library import DEFAULT_FPS, MotionLibrary, build_library
+from ghost_jax.motion.library import DEFAULT_FPS, MotionLibrary, build_library, load_clips
 from ghost_jax.robots import load_robot
 from ghost_jax.robots.spec import RobotSpec
 from ghost_jax.runs import Log, expect_kind, read_run_config, run_kind
@@ -77,8 +77,6 @@ class LatentRunConfig:
 
 def library_of(robot: str, motions: tuple[str, ...], fps: float | None) -> MotionLibrary:
     """The motion library of ``motions`` (built-in set if empty) at the control rate."""
-    from ghost_jax.teacher.loop import load_clips
-
     spec = load_robot(robot)
     return build_library(load_clips(spec, motions, fps), spec, DEFAULT_FPS)
 

@@ -1,4 +1,5 @@
-"""Tracking rewards (BeyondMimic/DeepMimic style) as pure functions of robot and reference.
+"""Tracking rewards (BeyondMimic/DeepMimic style) and terminations, pure functions of robot
+and reference.
 
 Every tracking term is ``weight * exp(-err / sigma**2)`` with ``err`` a mean squared error, so
 each lies in ``[0, weight]``; penalties are ``weight * cost`` with negative weights. "Relative"
@@ -13,8 +14,8 @@ import jax.numpy as jnp
 from flax import struct
 
 from ghost_jax import math as gmath
-from ghost_jax.envs.config import RewardParams
-from ghost_jax.envs.physics import RobotKinematics
+from ghost_jax.envs.config import RewardParams, TerminationParams
+from ghost_jax.envs.physics import PhysicsIds, RobotKinematics
 from ghost_jax.motion.library import MotionFrame
 
 TRACKING_TERMS = (
@@ -127,3 +128,16 @@ def penalty_terms(
         * joint_limit_cost(joint_pos, joint_range, p.joint_limit_soft_fraction),
         "undesired_contacts": p.undesired_contact_weight * undesired_contacts,
     }
+
+
+def termination_causes(robot: RobotKinematics, ref: MotionFrame, ids: PhysicsIds,
+                       term: TerminationParams) -> jax.Array:
+    """(3,) bool: anchor height, anchor orientation, end-effector height (``TrackingEnv.step``)."""
+    anchor, ee = ids.anchor_index, ids.end_effector_index
+    g_robot = gmath.gravity_in_frame(robot.body_quat[anchor])[2]
+    g_ref = gmath.gravity_in_frame(ref.body_quat[anchor])[2]
+    return jnp.stack([
+        jnp.abs(ref.body_pos[anchor, 2] - robot.body_pos[anchor, 2]) > term.anchor_height,
+        jnp.abs(g_ref - g_robot) > term.anchor_gravity_z,
+        jnp.any(jnp.abs(ref.body_pos[ee, 2] - robot.body_pos[ee, 2]) > term.end_effector_height),
+    ])

@@ -39,6 +39,7 @@ from ghost_jax.envs.rewards import (
     RelativeReference,
     penalty_terms,
     relative_reference,
+    termination_causes,
     tracking_errors,
     tracking_reward_terms,
 )
@@ -232,15 +233,8 @@ class TrackingEnv:
         )
         reward = jnp.where(is_nan, 0.0, sum(terms.values()))
 
-        term = params.termination
-        g_robot = gmath.gravity_in_frame(robot.body_quat[anchor])[2]
-        g_ref = gmath.gravity_in_frame(ref.body_quat[anchor])[2]
-        ee = self.ids.end_effector_index
-        fail_anchor_z = jnp.abs(ref.body_pos[anchor, 2] - robot.body_pos[anchor, 2]) > (
-            term.anchor_height)
-        fail_anchor_ori = jnp.abs(g_ref - g_robot) > term.anchor_gravity_z
-        fail_ee = jnp.any(jnp.abs(ref.body_pos[ee, 2] - robot.body_pos[ee, 2]) >
-                          term.end_effector_height)
+        fail_anchor_z, fail_anchor_ori, fail_ee = termination_causes(
+            robot, ref, self.ids, params.termination)
         terminated = fail_anchor_z | fail_anchor_ori | fail_ee | is_nan
         clip_over = t >= self.lib.clip_duration(info.clip) - 1e-6
         truncated = ((info.step >= self.cfg.episode_steps) | clip_over) & ~terminated

@@ -20,68 +20,32 @@ and mass scale, observation noise (a multiple of the training noise), action lat
 from __future__ import annotations
 
 import dataclasses
-import functools
 import os
 import warnings
 from collections.abc import Callable, Sequence
-from pathlib import Path
 from typing import Any
 
 import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
-from flax import struct
 
-from ghost_jax import math as gmath
 from ghost_jax.envs import observations as O
 from ghost_jax.envs.config import TerminationParams, default_params
-from ghost_jax.envs.physics import PhysicsIds, RobotKinematics, physics_ids, robot_kinematics
+from ghost_jax.envs.physics import physics_ids
 from ghost_jax.envs.tracking import TERMINATION_METRICS
-from ghost_jax.eval.metrics import STEP_METRICS, step_metrics
+from ghost_jax.eval.metrics import STEP_METRICS
 from ghost_jax.eval.mjx_eval import summarize
+from ghost_jax.eval.mujoco_obs import Sensed, make_observer, reference_state, sensed
 from ghost_jax.export.policy_file import PolicyFile, PolicyFileError
 from ghost_jax.export.student_file import StudentFile, library_latents, policy_kind, read_policy
 from ghost_jax.motion.clip import MotionClip
 from ghost_jax.motion.library import (
     DEFAULT_FPS,
-    MotionFrame,
     MotionLibrary,
     build_library,
-    frame_at,
 )
 from ghost_jax.robots import load_robot
-
-
-@struct.dataclass
-class Sensed:
-    """The MjData fields ``robot_kinematics`` reads (a pytree, so it can enter jit)."""
-
-    qpos: jax.Array  # (nq,)
-    qvel: jax.Array  # (nv,)
-    xpos: jax.Array  # (nbody, 3)
-    xquat: jax.Array  # (nbody, 4)
-    cvel: jax.Array  # (nbody, 6)
-    subtree_com: jax.Array  # (nbody, 3)
-
-
-def sensed(data: mujoco.MjData) -> Sensed:
-    """Copy the kinematic fields of ``data`` (call after ``mj_forward``)."""
-    return Sensed(*(np.array(getattr(data, f.name), np.float32)
-                    for f in dataclasses.fields(Sensed)))
-
-
-def termination_causes(robot: RobotKinematics, ref: MotionFrame, ids: PhysicsIds,
-                       term: TerminationParams) -> jax.Array:
-    """(3,) bool: anchor height, anchor orientation, end-effector height (``TrackingEnv.step``)."""
-    anchor, ee = ids.anchor_index, ids.end_effector_index
-    g_robot = gmath.gravity_in_frame(robot.body_quat[anchor])[2]
-    g_ref = gmath.gravity_in_frame(ref.body_quat[anchor])[2]
-    return jnp.stack([
-        jnp.abs(ref.body_pos[anchor, 2] - robot.body_pos[anchor, 2]) > term.anchor_height,
-        jnp.abs(g_ref - g_robot) > term.anchor_gravity_z,
-        jnp.any(jnp.abs(ref.body_pos[ee, 2] - robot.body_pos[ee, 2]) > term.end_effector_height),
-    ])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -125,61 +89,6 @@ class StepResult:
     truncated: bool
     cause: str | None
     time: float
-
-
-@functools.cache
-def make_observer(robot: str, cfg, actor_spec):
-    """Jitted ``(observe, initial_history, evaluate)`` for one env layout.
-
-    ``observe(lib, sensed, q0, clip, t, last_action, history, key, noise) -> (obs (A,),
-    history (H, P))`` is ``TrackingEnv._observe``'s actor half; ``initial_history(sensed, q0)``
-    the reset's history; ``evaluate(lib, sensed, clip, t, term) -> (metrics, causes (3,))``
-    the step's errors and terminations. Cached per (robot, TrackingConfig, ObsSpec), so runners
-    of one policy share the compiled functions.
-    """
-    spec = load_robot(robot)
-    ids = physics_ids(spec, spec.mj_model())
-    num_joints = spec.num_joints
-    anchor = ids.anchor_index
-    offsets = np.asarray(cfg.future_steps, np.float32) * cfg.control_dt
-
-    @jax.jit
-    def observe(lib, s, q0, clip, t, last_action, history, key, noise):
-        robot = robot_kinematics(ids, s)
-        future = frame_at(lib, clip, t + offsets)
-        proprio = O.proprio_terms(robot, q0, last_action)
-        reference = O.reference_terms(robot, future, anchor, with_anchor_pos=True)
-        noisy = O.add_noise(key, {**proprio, **reference}, noise)
-        history = O.push_history(history, O.flatten_proprio(noisy))
-        parts = dict(noisy)
-        if cfg.history > 1:
-            parts.update(O.history_terms(history, num_joints))
-        return actor_spec.concat(parts), history
-
-    @jax.jit
-    def initial_history(s, q0):
-        robot = robot_kinematics(ids, s)
-        proprio = O.flatten_proprio(O.proprio_terms(robot, q0, jnp.zeros(num_joints)))
-        return jnp.tile(proprio, (cfg.history, 1))
-
-    @jax.jit
-    def evaluate(lib, s, clip, t, term):
-        robot = robot_kinematics(ids, s)
-        ref = frame_at(lib, clip, t)
-        return step_metrics(robot, ref, anchor), termination_causes(robot, ref, ids, term)
-
-    return observe, initial_history, evaluate
-
-
-@jax.jit
-def _reference_state(lib: MotionLibrary, clip, t, joint_range):
-    """(root_pos, root_quat, joint_pos, qvel) of ``TrackingEnv.reset_at`` without noise."""
-    ref = frame_at(lib, clip, t)
-    root_quat = gmath.normalize(ref.root_quat)
-    joint_pos = jnp.clip(ref.joint_pos, joint_range[:, 0], joint_range[:, 1])
-    qvel = jnp.concatenate([ref.root_lin_vel, gmath.inv_rotate(ref.root_ang_vel, root_quat),
-                            ref.joint_vel])
-    return ref.root_pos, root_quat, joint_pos, qvel
 
 
 class MujocoRunner:
@@ -242,7 +151,7 @@ class MujocoRunner:
 
     def reference_qpos(self, t: float | None = None) -> np.ndarray:
         """(nq,) the reference pose of the current clip at ``t`` (default: now)."""
-        root_pos, root_quat, joint_pos, _ = _reference_state(
+        root_pos, root_quat, joint_pos, _ = reference_state(
             self.lib, self.clip, jnp.float32(self.time if t is None else t), self.joint_range)
         qpos = np.array(self.model.qpos0)
         qpos[:3], qpos[3:7] = np.asarray(root_pos), np.asarray(root_quat)
@@ -281,7 +190,7 @@ class MujocoRunner:
         self.noise_rng = np.random.default_rng((self.perturb.seed, self.clip))
         d = self.data
         mujoco.mj_resetData(self.model, d)
-        root_pos, root_quat, joint_pos, qvel = _reference_state(
+        root_pos, root_quat, joint_pos, qvel = reference_state(
             self.lib, self.clip, jnp.float32(t), self.joint_range)
         d.qpos[:3], d.qpos[3:7] = np.asarray(root_pos), np.asarray(root_quat)
         d.qpos[self.spec.qpos_adr] = np.asarray(joint_pos)
@@ -389,22 +298,6 @@ class MujocoRunner:
         return out
 
 
-def load_clips(motions: Sequence[str], spec, fps: float | None = None) -> list[MotionClip]:
-    """Clips by built-in name or motion file path; empty: the built-in set."""
-    from ghost_jax.motion.builtin import BUILTIN_CLIPS, builtin_clips, make_builtin_clip
-    from ghost_jax.motion.formats import load_motion
-
-    if not motions:
-        return builtin_clips(spec)
-    out = []
-    for m in motions:
-        if m in BUILTIN_CLIPS and not os.path.exists(m):
-            out.append(make_builtin_clip(spec, m))
-        else:
-            out.append(load_motion(Path(m), spec, fps=fps))
-    return out
-
-
 def motion_library(clips: Sequence[MotionClip] | MotionLibrary, robot: str) -> MotionLibrary:
     if isinstance(clips, MotionLibrary):
         return clips
@@ -448,5 +341,5 @@ def evaluate_mujoco(policy_file: PolicyFile | str | os.PathLike,
     return result
 
 
-__all__ = ["MujocoRunner", "Perturbation", "Sensed", "StepResult", "evaluate_mujoco",
-           "load_clips", "make_observer", "motion_library", "sensed", "termination_causes"]
+__all__ = ["MujocoRunner", "Perturbation", "StepResult", "evaluate_mujoco",
+           "motion_library"]

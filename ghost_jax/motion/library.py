@@ -186,3 +186,22 @@ def sample(lib: MotionLibrary, key: jax.Array) -> tuple[jax.Array, jax.Array]:
     clip = jax.random.randint(key_clip, (), 0, lib.num_clips)
     t = jax.random.uniform(key_time, ()) * lib.clip_duration(clip)
     return clip, t
+
+
+def load_clips(spec: RobotSpec, motions: Sequence[str] = (), fps: float | None = None
+               ) -> list[MotionClip]:
+    """Clips by built-in name (``stand``, ``squat``, ...) or motion file path, in order.
+
+    Empty ``motions``: the built-in set. ``fps`` is the frame rate of files that carry none.
+    """
+    import os
+    from pathlib import Path
+
+    from ghost_jax.motion.builtin import BUILTIN_CLIPS, builtin_clips, make_builtin_clip
+    from ghost_jax.motion.formats import load_motion
+
+    if not motions:
+        return builtin_clips(spec)
+    return [make_builtin_clip(spec, m) if m in BUILTIN_CLIPS and not os.path.exists(m)
+            else load_motion(Path(m), spec, fps=fps) for m in motions]
+

@@ -21,8 +21,7 @@ import orbax.checkpoint as ocp
 
 from ghost_jax.envs.config import TrackingConfig
 from ghost_jax.envs.tracking import TrackingEnv, make_tracking_env
-from ghost_jax.motion.builtin import builtin_clips
-from ghost_jax.motion.library import DEFAULT_FPS, build_library
+from ghost_jax.motion.library import DEFAULT_FPS, build_library, load_clips
 from ghost_jax.nets.actor_critic import config_from_dict, config_to_dict
 from ghost_jax.robots import load_robot
 from ghost_jax.runs import NonFiniteParams, RunLog
@@ -74,15 +73,6 @@ def run_config_from_dict(d: dict) -> RunConfig:
     return RunConfig(teacher=TeacherConfig(**t), env=TrackingConfig(**env),
                      **{k: (tuple(v) if k == "motions" else v) for k, v in d.items()
                         if k not in ("teacher", "env")})
-
-
-def load_clips(spec, motions: tuple[str, ...], fps: float | None):
-    """Clips from files (any supported format), or the built-in set when none are given."""
-    if not motions:
-        return builtin_clips(spec)
-    from ghost_jax.motion.formats import load_motion
-
-    return [load_motion(Path(p), spec, fps=fps) for p in motions]
 
 
 def build_env(cfg: RunConfig, motions: tuple[str, ...] | None = None) -> TrackingEnv:

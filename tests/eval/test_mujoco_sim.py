@@ -17,9 +17,9 @@ import pytest
 from ghost_jax.envs import observations as O
 from ghost_jax.envs.config import TrackingConfig, default_params, eval_params
 from ghost_jax.eval.metrics import STEP_METRICS
-from ghost_jax.eval.mujoco_sim import MujocoRunner, Perturbation, evaluate_mujoco, load_clips
+from ghost_jax.eval.mujoco_sim import MujocoRunner, Perturbation, evaluate_mujoco
 from ghost_jax.export import build_policy_file, save_policy_file
-from ghost_jax.motion.library import build_library
+from ghost_jax.motion.library import build_library, load_clips
 from ghost_jax.nets import NetworkConfig, make_actor_critic
 from ghost_jax.robots import load_robot
 
@@ -45,7 +45,7 @@ def spec():
 
 @pytest.fixture(scope="module")
 def stand_lib(spec):
-    return build_library(load_clips(("stand",), spec), spec)
+    return build_library(load_clips(spec, ("stand",)), spec)
 
 
 @pytest.fixture(scope="module")
@@ -53,7 +53,7 @@ def mjx_trace(spec):
     """An MJX reset at (squat, 1.0 s) and 4 small random-action steps; history 2, no DR."""
     from ghost_jax.envs.tracking import make_tracking_env
 
-    lib = build_library(load_clips(("wave_right", "squat"), spec), spec)
+    lib = build_library(load_clips(spec, ("wave_right", "squat")), spec)
     cfg = TrackingConfig(history=2, domain_randomization=False)
     env = make_tracking_env(spec, lib, cfg)
     params = eval_params(default_params(lib.num_clips))

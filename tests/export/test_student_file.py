@@ -31,7 +31,7 @@ from ghost_jax.conditioning.motion_ae import (
 )
 from ghost_jax.envs import observations as O
 from ghost_jax.envs.config import TrackingConfig
-from ghost_jax.eval.mujoco_sim import evaluate_mujoco, load_clips
+from ghost_jax.eval.mujoco_sim import evaluate_mujoco
 from ghost_jax.export import (
     PolicyFileError,
     StudentFile,
@@ -49,7 +49,7 @@ from ghost_jax.export.numpy_policy import unflatten
 from ghost_jax.export.numpy_student import StudentArch
 from ghost_jax.export.policy_file import flatten_params
 from ghost_jax.motion.formats import save_canonical
-from ghost_jax.motion.library import build_library
+from ghost_jax.motion.library import build_library, load_clips
 from ghost_jax.nets import NetworkConfig, make_actor_critic
 from ghost_jax.robots import load_robot
 from ghost_jax.student import loop
@@ -91,7 +91,7 @@ def parts():
         DiffusionStudent(a, width=STUDENT.width, depth=STUDENT.depth).init,
         jax.random.PRNGKey(0), jnp.zeros((1, a)), jnp.zeros((1,), jnp.int32),
         jnp.zeros((1, ae.latent_dim)), jnp.zeros((1, p))), rng, 0.3)
-    clip = load_clips(("stand",), spec)[0]
+    clip = load_clips(spec, ("stand",))[0]
     short = dataclasses.replace(clip, root_pos=clip.root_pos[:25],
                                 root_quat=clip.root_quat[:25], joint_pos=clip.joint_pos[:25])
     lib = build_library([short], spec)
