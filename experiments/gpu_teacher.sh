@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
-# One scripted GPU call: a ΔMoE teacher on one short g1_moves dance clip, then MJX evaluation.
+# One scripted GPU call: a ΔMoE teacher on one short g1_moves dance clip, then MJX evaluation,
+# export and CPU-MuJoCo evaluation of the exported policy (sim-to-sim).
 # Carry [".whl", ".data"]; .data/ holds the clip (copied from ../shared/data, never committed).
-# Writes metrics.csv, eval.json, config.json and teacher_single_clip.json into $OUT.
+# Writes teacher_single_clip.json, sim2sim.json, metrics.csv, eval.json, policy.npz,
+# sim2sim.png and teacher_run.tgz into $OUT (videos are rendered off the device from policy.npz).
 set -uo pipefail
 source experiments/device_setup.sh  # LOCAL=1: a smoke run here (CPU, installed venv)
 OUT="${OUT:-$PWD/experiments/results}"
@@ -17,7 +19,7 @@ if [ -f .data/teacher_run.tgz ]; then tar xzf .data/teacher_run.tgz && cmd+=(--r
 echo "${cmd[*]}"
 "${cmd[@]}" 2>&1 | grep -v "Failed to import" | tail -20
 cp "$RUN/metrics.csv" "$RUN/eval.json" "$OUT/" 2>/dev/null
-# Sim-to-sim: export, evaluate in CPU MuJoCo on the same clip, render a video beside the ghost.
+# Sim-to-sim: export, evaluate the policy file in CPU MuJoCo on the same clip.
 python3 -m ghost_jax.cli.main export "$RUN" "$OUT/policy.npz" 2>&1 | grep -v "Failed to import" | tail -2
 python3 -m ghost_jax.cli.main eval "$OUT/policy.npz" --sim mujoco --motions "$CLIP" --json \
   --out "$RUN/sim2sim" > "$RUN/mujoco_eval.json" 2>"$RUN/mujoco_eval.err"; tail -3 "$RUN/mujoco_eval.err"

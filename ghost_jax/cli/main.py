@@ -13,6 +13,10 @@ from typing import Annotated
 
 import tyro
 
+# MJX prints a "Failed to import warp" notice on import; ghost_jax.envs.physics imports it with
+# stdout silenced. It comes first so that no subcommand's import chain (brax, nets, student)
+# imports MJX loudly and stdout stays clean for --json output.
+import ghost_jax.envs.physics  # noqa: F401
 from ghost_jax.cli import export, motion, student, train
 from ghost_jax.motion.clip import MotionFormatError
 from ghost_jax.robots.spec import RobotSpecError
@@ -44,10 +48,6 @@ USER_ERRORS = (MotionFormatError, RobotSpecError, FileNotFoundError, ValueError,
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the process exit code."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    if argv[:1] != ["motion"]:
-        # Import MJX through the module that silences its "Failed to import warp" print, so
-        # stdout stays clean (JSON output); the motion tools do not need MJX at all.
-        import ghost_jax.envs.physics  # noqa: F401
     if argv[:1] == ["bench"]:
         return _bench(argv[1:])
     try:
