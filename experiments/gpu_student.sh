@@ -70,13 +70,14 @@ if sweeps:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(figsize=(5, 3.5))
-    for kind in ("diffusion", "mlp"):
-        pts = [(r["sigma"], r["success"]) for r in sweeps if r["student"] == kind]
-        ax.plot(*zip(*pts), marker="o", label=f"{kind} student")
-    ax.set(xlabel="latent noise σ", ylabel="MJX success", ylim=(-0.02, 1.02),
-           title="student robustness to latent noise")
-    ax.legend()
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.5))
+    for ax, key, label in zip(axes, ("success", "e_mpkpe"), ("MJX success", "MJX E_mpkpe (m)")):
+        for kind in ("diffusion", "mlp"):
+            pts = [(r["sigma"], r[key]) for r in sweeps if r["student"] == kind]
+            ax.plot(*zip(*pts), marker="o", label=f"{kind} student")
+        ax.set(xlabel="latent noise σ", ylabel=label)
+    axes[0].set(ylim=(-0.02, 1.02), title="student robustness to latent noise")
+    axes[0].legend()
     fig.tight_layout()
     fig.savefig(out / "noise_sweep.png", dpi=120)
 PY
