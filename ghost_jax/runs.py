@@ -10,10 +10,13 @@ from __future__ import annotations
 
 import csv
 import json
+import time
 from collections.abc import Callable
 from pathlib import Path
 from types import TracebackType
+from typing import Any
 
+import orbax.checkpoint as ocp
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from tensorboardX import SummaryWriter
 
@@ -55,16 +58,25 @@ def expect_kind(run_dir: Path, kind: str) -> dict:
 
 
 class RunLog:
-    """``metrics.csv`` + TensorBoard scalars + a rich progress bar, as a context manager.
+    """``metrics.csv`` + TensorBoard scalars + a rich progress bar + the checkpoint schedule
+    and wall-clock budget of a training call, as a context manager.
 
     Args:
       run_dir: the run directory (``metrics.csv`` and ``tb/`` go there).
       name: the progress bar's label.
       total, first: updates in the whole run and the one this call starts from.
       resume: append to an existing ``metrics.csv`` (else start a new one).
+      checkpoint_every: updates between checkpoints.
+      max_minutes: wall-clock budget of this call, counted from ``t0`` (None: none).
+      t0: ``time.time()`` at the start of the call (compiles count against the budget).
+      log: where the stop message goes.
     """
 
-    def __init__(self, run_dir: Path, name: str, total: int, first: int, resume: bool) -> None:
+    def __init__(self, run_dir: Path, name: str, total: int, first: int, resume: bool, *,
+                 checkpoint_every: int, max_minutes: float | None, t0: float,
+                 log: Log = print) -> None:
+        self.total, self.checkpoint_every = total, checkpoint_every
+        self.max_minutes, self.t0, self.log = max_minutes, t0, log
         self.csv_path = Path(run_dir) / "metrics.csv"
         self._writer = SummaryWriter(str(Path(run_dir) / "tb"))
         self._new_csv = not (resume and self.csv_path.exists())
@@ -99,3 +111,16 @@ class RunLog:
         with self.csv_path.open("a", newline="") as f:
             csv.DictWriter(f, self._fields, extrasaction="ignore").writerow(row)
         self._bar.update(self._task, advance=1, info=info)
+
+    def save_or_stop(self, mgr: ocp.CheckpointManager, update: int, iteration: int,
+                     tree: Any) -> bool:
+        """Save ``tree`` as checkpoint ``iteration`` when due (every ``checkpoint_every``
+        updates, after the last one, or when the budget is spent); True: budget spent, stop."""
+        out_of_time = (self.max_minutes is not None
+                       and time.time() - self.t0 > 60 * self.max_minutes)
+        if (update + 1) % self.checkpoint_every == 0 or update + 1 == self.total or out_of_time:
+            mgr.save(iteration, args=ocp.args.StandardSave(tree))
+        if out_of_time:
+            self.log(f"stopping at the {self.max_minutes} min budget (iteration {iteration}); "
+                     "continue with --resume")
+        return out_of_time

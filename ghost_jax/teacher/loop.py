@@ -143,7 +143,8 @@ def train(cfg: RunConfig, run_dir: Path, resume: bool = False, log=print) -> Tra
     total = cfg.num_updates()
     options = ocp.CheckpointManagerOptions(max_to_keep=cfg.keep)
     with ocp.CheckpointManager(ckpt_dir, options=options) as mgr, RunLog(
-            run_dir, "teacher", total, first, resume) as run_log:
+            run_dir, "teacher", total, first, resume, checkpoint_every=cfg.checkpoint_every,
+            max_minutes=cfg.max_minutes, t0=t0, log=log) as run_log:
         for u in range(first, total):
             tu = time.time()
             new_state, metrics = update(state, hyper, env)
@@ -161,12 +162,7 @@ def train(cfg: RunConfig, run_dir: Path, resume: bool = False, log=print) -> Tra
             run_log.write(row, f"{row['steps_per_s']:,.0f} steps/s  "
                                f"fail {row['episode/failure_rate']:.2f}  "
                                f"reward {row['train/reward']:.2f}")
-            out_of_time = cfg.max_minutes is not None and time.time() - t0 > 60 * cfg.max_minutes
-            if (u + 1) % cfg.checkpoint_every == 0 or u + 1 == total or out_of_time:
-                mgr.save(iteration, args=ocp.args.StandardSave(checkpoint_tree(state)))
-            if out_of_time:
-                log(f"stopping at the {cfg.max_minutes} min budget (iteration {iteration}); "
-                    "continue with --resume")
+            if run_log.save_or_stop(mgr, u, iteration, checkpoint_tree(state)):
                 break
         mgr.wait_until_finished()
     return state
