@@ -16,6 +16,8 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any
 
+import jax
+import jax.numpy as jnp
 import orbax.checkpoint as ocp
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from tensorboardX import SummaryWriter
@@ -25,6 +27,30 @@ Log = Callable[[str], None]
 
 class NonFiniteParams(RuntimeError):
     """The network parameters became NaN/inf; the newest checkpoint is the last good one."""
+
+
+@jax.jit
+def params_finite(params: Any) -> jax.Array:
+    """() bool: every leaf of the parameter pytree is finite (training loops stop otherwise)."""
+    return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(params)]))
+
+
+def restore_newest(ckpt_dir: Path, tree: Any) -> Any | None:
+    """The newest checkpoint in ``ckpt_dir`` shaped like ``tree`` (None if there is none).
+
+    ``tree`` holds arrays or ``jax.ShapeDtypeStruct``s (``jax.eval_shape``). Every leaf is
+    restored onto this process's default device, whatever devices saved it (a run trained on a
+    GPU loads on a CPU; data-parallel training re-shards after restoring).
+    """
+    if not Path(ckpt_dir).is_dir():
+        return None
+    device = jax.sharding.SingleDeviceSharding(jax.devices()[0])
+    target = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=device), tree)
+    with ocp.CheckpointManager(Path(ckpt_dir).resolve()) as mgr:
+        step = mgr.latest_step()
+        if step is None:
+            return None
+        return mgr.restore(step, args=ocp.args.StandardRestore(target))
 
 
 def read_run_config(run_dir: Path) -> dict:

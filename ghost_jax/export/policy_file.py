@@ -122,9 +122,9 @@ def _arrays(pf: PolicyFile) -> dict[str, np.ndarray]:
     return out
 
 
-def save_policy_file(pf: PolicyFile, path: str | os.PathLike) -> Path:
-    """Write ``pf`` to ``path`` (atomically: a temporary file, then a rename)."""
-    path = Path(path)
+def policy_file_contents(pf: PolicyFile) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """``(meta, arrays)`` of the file ``save_policy_file`` writes (``meta["arrays"]`` lists
+    the shapes of ``arrays``; a caller that adds arrays adds their shapes there too)."""
     arrays = _arrays(pf)
     meta = {
         "format": FORMAT, "version": VERSION, "network": pf.network, "actor_spec": pf.actor_spec,
@@ -135,12 +135,24 @@ def save_policy_file(pf: PolicyFile, path: str | os.PathLike) -> Path:
         "future_steps": [int(s) for s in pf.future_steps], "env_config": pf.env_config,
         "source": pf.source, "arrays": {k: list(v.shape) for k, v in arrays.items()},
     }
+    return meta, arrays
+
+
+def write_policy_npz(path: str | os.PathLike, meta: dict[str, Any],
+                     arrays: dict[str, np.ndarray]) -> Path:
+    """Write ``meta`` (JSON) and ``arrays`` to ``path`` atomically (a temporary file, a rename)."""
+    path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
     with tmp.open("wb") as f:  # a file object: np.savez would otherwise append ".npz"
         np.savez(f, meta=np.array(json.dumps(meta)), **arrays)
     tmp.replace(path)
     return path
+
+
+def save_policy_file(pf: PolicyFile, path: str | os.PathLike) -> Path:
+    """Write ``pf`` to ``path`` (atomically)."""
+    return write_policy_npz(path, *policy_file_contents(pf))
 
 
 def load_policy_file(path: str | os.PathLike) -> PolicyFile:
@@ -262,7 +274,14 @@ def build_policy_file(network_config, params: Mapping[str, Any], spec, env_cfg, 
 
 
 def export_policy(run_dir: str | os.PathLike, out_path: str | os.PathLike) -> PolicyFile:
-    """Export the newest checkpoint of ``run_dir`` to ``out_path``; returns the written file.
+    """Export the newest checkpoint of ``run_dir`` to ``out_path``; returns the written file."""
+    pf = policy_file_from_run(run_dir)
+    save_policy_file(pf, out_path)
+    return dataclasses.replace(pf, path=Path(out_path))
+
+
+def policy_file_from_run(run_dir: str | os.PathLike) -> PolicyFile:
+    """The ``PolicyFile`` of the newest checkpoint of teacher run ``run_dir`` (not written).
 
     Only the actor parameters, the actor normaliser and the iteration are read back (an orbax
     partial restore against shapes from ``jax.eval_shape``), so nothing is compiled, no motion
@@ -301,7 +320,7 @@ def export_policy(run_dir: str | os.PathLike, out_path: str | os.PathLike) -> Po
             item, restore_args=as_numpy, partial_restore=True))
     norm = cfg.teacher.normalize_obs
     iteration = int(saved["iteration"])
-    pf = build_policy_file(
+    return build_policy_file(
         cfg.teacher.network, saved["ppo"]["params"], spec, cfg.env, actor_spec,
         obs_mean=saved["actor_norm"]["mean"] if norm else None,
         obs_std=saved["actor_norm"]["std"] if norm else None,
@@ -310,9 +329,8 @@ def export_policy(run_dir: str | os.PathLike, out_path: str | os.PathLike) -> Po
                 "env_steps": iteration * cfg.teacher.steps_per_iteration,
                 "motions": list(cfg.motions) or ["builtin"]},
     )
-    save_policy_file(pf, out_path)
-    return dataclasses.replace(pf, path=Path(out_path))
 
 
 __all__ = ["FORMAT", "VERSION", "PolicyFile", "PolicyFileError", "build_policy_file",
-           "export_policy", "flatten_params", "load_policy_file", "save_policy_file"]
+           "export_policy", "flatten_params", "load_policy_file", "policy_file_contents",
+           "policy_file_from_run", "save_policy_file", "write_policy_npz"]

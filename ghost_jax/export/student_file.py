@@ -24,7 +24,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
-import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -36,10 +35,11 @@ from ghost_jax.export.numpy_student import NumpyStudent, StudentArch, build_stud
 from ghost_jax.export.policy_file import (
     PolicyFile,
     PolicyFileError,
-    export_policy,
     flatten_params,
     load_policy_file,
-    save_policy_file,
+    policy_file_contents,
+    policy_file_from_run,
+    write_policy_npz,
 )
 
 KIND = "student"
@@ -125,24 +125,14 @@ def build_student_file(teacher: PolicyFile, arch: StudentArch, variables: Any, a
 
 def save_student_file(sf: StudentFile, path: str | os.PathLike) -> Path:
     """Write ``sf``: the teacher file ``save_policy_file`` writes, extended (atomically)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     extra = {f"{ENCODER}/{k}": np.asarray(v, np.float32) for k, v in sf.encoder_params.items()}
     extra.update({k: np.asarray(v, np.float32) for k, v in sf.student_params.items()})
-    with tempfile.TemporaryDirectory(dir=path.parent) as tmp:
-        base = save_policy_file(sf, Path(tmp) / "teacher.npz")
-        with np.load(base, allow_pickle=False) as z:
-            arrays = {k: z[k] for k in z.files}
-        meta = json.loads(str(arrays.pop("meta")[()]))
-        meta["kind"] = KIND
-        meta[KIND] = {"arch": dataclasses.asdict(sf.arch), "encoder": sf.encoder,
-                      "proprio": sf.proprio, "latent_dim": sf.latent_dim}
-        meta["arrays"].update({k: list(v.shape) for k, v in extra.items()})
-        out = Path(tmp) / "student.npz"
-        with out.open("wb") as f:
-            np.savez(f, meta=np.array(json.dumps(meta)), **arrays, **extra)
-        out.replace(path)
-    return path
+    meta, arrays = policy_file_contents(sf)
+    meta["kind"] = KIND
+    meta[KIND] = {"arch": dataclasses.asdict(sf.arch), "encoder": sf.encoder,
+                  "proprio": sf.proprio, "latent_dim": sf.latent_dim}
+    meta["arrays"].update({k: list(v.shape) for k, v in extra.items()})
+    return write_policy_npz(path, meta, {**arrays, **extra})
 
 
 def read_policy(path: str | os.PathLike) -> PolicyFile:
@@ -235,9 +225,7 @@ def export_student(run_dir: str | os.PathLike, out_path: str | os.PathLike) -> S
     run = load_student_run(run_dir, log=lambda _: None)
     ae, ae_params = load_latent_run(Path(run.cfg.latent_run))
     out_path = Path(out_path)
-    with tempfile.TemporaryDirectory(dir=out_path.parent if out_path.parent.exists() else None
-                                     ) as tmp:
-        teacher = export_policy(run.cfg.teacher_run, Path(tmp) / "teacher.npz")
+    teacher = policy_file_from_run(run.cfg.teacher_run)
     arch = StudentArch.from_config(run.cfg.student, run.env.action_size)
     source = {"run_dir": str(run_dir.resolve()), "iteration": run.iteration,
               "env_steps": run.iteration * run.cfg.steps_per_iteration,

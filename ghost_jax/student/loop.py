@@ -21,7 +21,6 @@ import time
 from pathlib import Path
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 import orbax.checkpoint as ocp
 
@@ -33,7 +32,9 @@ from ghost_jax.runs import (
     NonFiniteParams,
     RunLog,
     expect_kind,
+    params_finite,
     read_run_config,
+    restore_newest,
     run_kind,
 )
 from ghost_jax.student.dagger import Dagger, StudentConfig, StudentState, make_dagger
@@ -156,20 +157,7 @@ def restore_latest(ckpt_dir: Path, template: StudentState) -> dict | None:
 
     ``template`` may be abstract (``jax.eval_shape`` of ``dagger.init``).
     """
-    if not ckpt_dir.is_dir():
-        return None
-    with ocp.CheckpointManager(ckpt_dir.resolve()) as mgr:
-        step = mgr.latest_step()
-        if step is None:
-            return None
-        abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, _saved(template))
-        return mgr.restore(step, args=ocp.args.StandardRestore(abstract))
-
-
-@jax.jit
-def params_finite(params: dict) -> jax.Array:
-    """() bool: every leaf of ``params`` is finite."""
-    return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(params)]))
+    return restore_newest(ckpt_dir, _saved(template))
 
 
 def _no_teacher(params: object, obs: jax.Array) -> jax.Array:

@@ -24,7 +24,7 @@ from ghost_jax.envs.tracking import TrackingEnv, make_tracking_env
 from ghost_jax.motion.library import DEFAULT_FPS, build_library, load_clips
 from ghost_jax.nets.actor_critic import config_from_dict, config_to_dict
 from ghost_jax.robots import load_robot
-from ghost_jax.runs import NonFiniteParams, RunLog
+from ghost_jax.runs import NonFiniteParams, RunLog, restore_newest
 from ghost_jax.teacher.train import (
     Teacher,
     TeacherConfig,
@@ -90,22 +90,23 @@ def checkpoint_tree(state: TrainState) -> dict:
 
 def restore_latest(ckpt_dir: Path, template: TrainState) -> TrainState | None:
     """The newest checkpoint in ``ckpt_dir`` merged into ``template`` (None if there is none)."""
-    with ocp.CheckpointManager(ckpt_dir.resolve()) as mgr:
-        step = mgr.latest_step()
-        if step is None:
-            return None
-        abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, checkpoint_tree(template))
-        restored = mgr.restore(step, args=ocp.args.StandardRestore(abstract))
-    return template.replace(**restored)
+    restored = restore_newest(ckpt_dir, checkpoint_tree(template))
+    return None if restored is None else template.replace(**restored)
 
 
 def load_run(run_dir: Path) -> tuple[RunConfig, Teacher, TrainState, TrackingEnv]:
-    """Rebuild a run's env and teacher and restore its newest checkpoint."""
+    """Rebuild a run's env and teacher and restore its newest checkpoint.
+
+    Only the checkpointed parts of the returned state (``checkpoint_tree``: parameters,
+    normalisers, sampler, iteration, ...) hold arrays; the rest (env states) are the
+    ``jax.ShapeDtypeStruct``s of a template made with ``jax.eval_shape``, so loading compiles
+    nothing.
+    """
     cfg = run_config_from_dict(json.loads((run_dir / "config.json").read_text()))
     env = build_env(cfg)
     teacher = make_train(dataclasses.replace(cfg.teacher, num_envs=cfg.teacher.num_minibatches),
                          env)
-    template = jax.jit(teacher.init)(jax.random.PRNGKey(cfg.seed), TeacherHyper(), env)
+    template = jax.eval_shape(teacher.init, jax.random.PRNGKey(cfg.seed), TeacherHyper(), env)
     state = restore_latest(run_dir / "checkpoints", template)
     if state is None:
         raise FileNotFoundError(f"{run_dir}: no checkpoint to evaluate")

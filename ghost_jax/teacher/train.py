@@ -22,6 +22,7 @@ import jax.numpy as jnp
 from brax.training.acme import running_statistics
 from flax import struct
 
+from ghost_jax import runs
 from ghost_jax.envs.config import TrackingParams, default_params
 from ghost_jax.envs.tracking import EnvState, TrackingEnv
 from ghost_jax.nets.actor_critic import ActorCritic, NetworkConfig, act, make_actor_critic
@@ -294,8 +295,7 @@ def _iteration_metrics(env_metrics: dict, ends: dict, sgd_metrics: dict,
 
 def params_finite(state: TrainState) -> jax.Array:
     """True when every network parameter is finite (the loop stops otherwise)."""
-    leaves = jax.tree.leaves(state.ppo.params)
-    return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in leaves]))
+    return runs.params_finite(state.ppo.params)
 
 
 __all__ = ["Teacher", "TeacherConfig", "TeacherHyper", "TrainState", "make_train",
