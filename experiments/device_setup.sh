@@ -6,4 +6,7 @@ if [ -z "${LOCAL:-}" ]; then
     --target "$PWD/.site" .whl/*.whl 2>&1 | grep -v "already exists" \
     ; export PYTHONPATH="$PWD/.site:$PWD" PYTHONUNBUFFERED=1
   python3 -c "import mujoco, mujoco.mjx" || { echo "wheels did not install"; exit 1; }
+  # XLA's persistent cache in the checkout (git-ignored): a later call on the same warm machine
+  # (or on one that got the folder back through carry) skips the compiles of the first.
+  export JAX_COMPILATION_CACHE_DIR="$PWD/.jax_cache"
 fi

@@ -15,8 +15,10 @@ CLIP="${CLIP:-.data/J_ShortDance16_JazzWalk.csv.gz}"
 MINUTES="${MINUTES:-3}"
 NUM_ENVS="${NUM_ENVS:-4096}"
 nvidia-smi -L 2>/dev/null
-tar xzf .data/teacher_run.tgz || { echo "no .data/teacher_run.tgz (run gpu_teacher.sh first)"; exit 1; }
 TEACHER=runs/teacher_single_clip
+# The teacher left on this warm machine by gpu_teacher.sh, else the archive it returned.
+[ -d "$TEACHER/checkpoints" ] || tar xzf .data/teacher_run.tgz \
+  || { echo "no teacher run (run gpu_teacher.sh first)"; exit 1; }
 gj() { python3 -m ghost_jax.cli.main "$@" 2>&1 | grep -v "Failed to import"; }
 
 gj train latent --out runs/latent --motions "$CLIP" --fps 60 --steps "${LATENT_STEPS:-3000}" | tail -2

@@ -14,8 +14,10 @@ RUN=runs/teacher_single_clip
 cmd=(python3 -m ghost_jax.cli.main train teacher --out "$RUN" --motions "$CLIP" --fps 60
      --network dmoe --num-envs "${NUM_ENVS:-4096}" --steps 2000000000 --minutes "$MINUTES"
      --iterations-per-update "${ITERS_PER_UPDATE:-10}" --checkpoint-every 10)
-# A run that came back from an earlier call (.data/teacher_run.tgz) continues from its checkpoint.
-if [ -f .data/teacher_run.tgz ]; then tar xzf .data/teacher_run.tgz && cmd+=(--resume); fi
+# A run left on this warm machine by the last call, or one that came back from an earlier call
+# (.data/teacher_run.tgz), continues from its checkpoint.
+if [ -d "$RUN/checkpoints" ]; then cmd+=(--resume)
+elif [ -f .data/teacher_run.tgz ]; then tar xzf .data/teacher_run.tgz && cmd+=(--resume); fi
 echo "${cmd[*]}"
 "${cmd[@]}" 2>&1 | grep -v "Failed to import" | tail -20
 cp "$RUN/metrics.csv" "$RUN/eval.json" "$OUT/" 2>/dev/null

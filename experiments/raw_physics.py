@@ -13,6 +13,8 @@ Variants (``VARIANTS``):
 * ``raw_ours_pg_contacts``: ours with Playground's solver budget and a contact set like
   Playground's (the 8 sole spheres on the floor, foot-foot and hand-thigh pairs; no fall
   pairs, no other self pairs).
+* ``raw_ours_lean``: that contact set and solver budget with Playground's integrator too
+  (semi-implicit Euler instead of implicitfast), still at our 5 ms step.
 * ``raw_playground``: Playground's ``G1JoystickFlatTerrain`` MJX model (2 ms, 10 substeps).
 """
 
@@ -27,7 +29,9 @@ from flax import struct
 
 from ghost_jax.envs.physics import mjx, physics_step
 
-VARIANTS = ("raw_ours", "raw_ours_pg_solver", "raw_ours_pg_contacts", "raw_playground")
+VARIANTS = ("raw_ours", "raw_ours_pg_solver", "raw_ours_pg_contacts", "raw_ours_lean",
+            "raw_playground")
+_PG_LIKE_CONTACTS = ("raw_ours_pg_contacts", "raw_ours_lean")
 
 # Pairs of our scene kept in the Playground-like contact set (besides the sole spheres).
 _PG_LIKE_SELF_PAIRS = ("feet_cross", "left_hand_thigh", "right_hand_thigh")
@@ -45,7 +49,7 @@ def our_model(variant: str) -> tuple[mujoco.MjModel, float, int]:
 
     spec = load_robot("g1")
     model = spec.mj_model()
-    if variant == "raw_ours_pg_contacts":
+    if variant in _PG_LIKE_CONTACTS:
         def name(i: int) -> str:
             return mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, int(i))
 
@@ -56,8 +60,10 @@ def our_model(variant: str) -> tuple[mujoco.MjModel, float, int]:
             if not (sole or pair.name in _PG_LIKE_SELF_PAIRS):
                 mj_spec.delete(pair)
         model = mj_spec.compile()
-    if variant in ("raw_ours_pg_solver", "raw_ours_pg_contacts"):
+    if variant in ("raw_ours_pg_solver", *_PG_LIKE_CONTACTS):
         model.opt.iterations, model.opt.ls_iterations = 3, 5
+    if variant == "raw_ours_lean":
+        model.opt.integrator = mujoco.mjtIntegrator.mjINT_EULER
     substeps = round(0.02 / model.opt.timestep)
     return model, 0.25, substeps
 

@@ -76,6 +76,9 @@ class TerminationParams:
     anchor_height: float = 0.25  # m, |z_ref - z| of the anchor body
     anchor_gravity_z: float = 0.8  # |g_ref,z - g_z| of gravity in the anchor frame
     end_effector_height: float = 0.25  # m, any end effector's |z_ref - z|
+    # m, mean world-frame ||p_ref - p|| over the tracked bodies (PHC's training termination; the
+    # success rule's threshold, so training ends episodes where evaluation would fail them)
+    body_pos_error: float = 0.5
 
 
 @struct.dataclass
@@ -138,7 +141,9 @@ class TrackingParams:
             "ang_vel": 0.2,
             "joint_pos": 0.01,
             "joint_vel": 0.5,
-            "ref_anchor_pos": 0.25,
+            # BeyondMimic uses 0.25 m; at half the 0.5 m success tolerance the actor could not
+            # see its own drift, so the default is a state estimator's 0.1 m
+            "ref_anchor_pos": 0.1,
             "ref_anchor_ori": 0.05,
         }
     )

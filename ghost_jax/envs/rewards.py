@@ -132,7 +132,8 @@ def penalty_terms(
 
 def termination_causes(robot: RobotKinematics, ref: MotionFrame, ids: PhysicsIds,
                        term: TerminationParams) -> jax.Array:
-    """(3,) bool: anchor height, anchor orientation, end-effector height (``TrackingEnv.step``)."""
+    """(4,) bool: anchor height, anchor orientation, end-effector height, mean body-position
+    error (world frame), in ``TrackingEnv.step``'s ``TERMINATION_METRICS`` order."""
     anchor, ee = ids.anchor_index, ids.end_effector_index
     g_robot = gmath.gravity_in_frame(robot.body_quat[anchor])[2]
     g_ref = gmath.gravity_in_frame(ref.body_quat[anchor])[2]
@@ -140,4 +141,5 @@ def termination_causes(robot: RobotKinematics, ref: MotionFrame, ids: PhysicsIds
         jnp.abs(ref.body_pos[anchor, 2] - robot.body_pos[anchor, 2]) > term.anchor_height,
         jnp.abs(g_ref - g_robot) > term.anchor_gravity_z,
         jnp.any(jnp.abs(ref.body_pos[ee, 2] - robot.body_pos[ee, 2]) > term.end_effector_height),
+        jnp.mean(jnp.linalg.norm(ref.body_pos - robot.body_pos, axis=-1)) > term.body_pos_error,
     ])

@@ -233,9 +233,8 @@ class TrackingEnv:
         )
         reward = jnp.where(is_nan, 0.0, sum(terms.values()))
 
-        fail_anchor_z, fail_anchor_ori, fail_ee = termination_causes(
-            robot, ref, self.ids, params.termination)
-        terminated = fail_anchor_z | fail_anchor_ori | fail_ee | is_nan
+        causes = (*termination_causes(robot, ref, self.ids, params.termination), is_nan)
+        terminated = jnp.any(jnp.stack(causes))
         clip_over = t >= self.lib.clip_duration(info.clip) - 1e-6
         truncated = ((info.step >= self.cfg.episode_steps) | clip_over) & ~terminated
         done = terminated | truncated
@@ -245,7 +244,6 @@ class TrackingEnv:
         info = info.replace(history=history)
         metrics = {f"reward/{k}": v for k, v in terms.items()}
         metrics.update(step_metrics(robot, ref, anchor))
-        causes = (fail_anchor_z, fail_anchor_ori, fail_ee, is_nan)
         metrics.update({n: c.astype(jnp.float32) for n, c in zip(TERMINATION_METRICS, causes,
                                                                  strict=True)})
         metrics["clip_finished"] = clip_over.astype(jnp.float32)
@@ -363,6 +361,7 @@ TERMINATION_METRICS = (
     "termination/anchor_height",
     "termination/anchor_orientation",
     "termination/end_effector_height",
+    "termination/body_position",
     "termination/nan",
 )
 

@@ -50,7 +50,7 @@ def make_observer(robot: str, cfg, actor_spec):
 
     ``observe(lib, sensed, q0, clip, t, last_action, history, key, noise) -> (obs (A,),
     history (H, P))`` is ``TrackingEnv._observe``'s actor half; ``initial_history(sensed, q0)``
-    the reset's history; ``evaluate(lib, sensed, clip, t, term) -> (metrics, causes (3,))``
+    the reset's history; ``evaluate(lib, sensed, clip, t, term) -> (metrics, causes (4,))``
     the step's errors and terminations. Cached per (robot, TrackingConfig, ObsSpec), so runners
     of one policy share the compiled functions.
     """

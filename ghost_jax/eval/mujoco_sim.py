@@ -208,7 +208,7 @@ class MujocoRunner:
         self.last_action = zero
 
     def errors(self) -> tuple[dict[str, float], list[bool]]:
-        """Tracking errors (``STEP_METRICS``) and the three termination tests, now."""
+        """Tracking errors (``STEP_METRICS``) and the four termination tests, now."""
         metrics, causes = self._evaluate(self.lib, self._sense(), self.clip,
                                          jnp.float32(self.time), self.termination)
         return {k: float(v) for k, v in metrics.items()}, np.asarray(causes).tolist()

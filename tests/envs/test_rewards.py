@@ -3,17 +3,19 @@
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from ghost_jax.envs.config import RewardParams
+from ghost_jax.envs.config import RewardParams, TerminationParams
 from ghost_jax.envs.physics import RobotKinematics
 from ghost_jax.envs.rewards import (
     joint_limit_cost,
     penalty_terms,
     relative_reference,
+    termination_causes,
     tracking_errors,
     tracking_reward_terms,
 )
@@ -72,6 +74,16 @@ def test_reference_shifted_in_xy_costs_only_the_anchor_term():
     assert float(terms["anchor_pos"]) == pytest.approx(0.5 * math.exp(-1.0), rel=1e-5)
     # Relative targets are moved to the robot anchor's x, y: no body error at all.
     assert float(err.body_pos) == pytest.approx(0.0, abs=1e-10)
+
+
+@pytest.mark.parametrize(("shift", "fires"), [(0.45, False), (0.55, True)])
+def test_body_position_termination_at_half_a_metre_of_drift(shift, fires):
+    robot, ref = make_pair()
+    ref = ref.replace(body_pos=ref.body_pos + jnp.array([shift, 0.0, 0.0]))
+    ids = SimpleNamespace(anchor_index=ANCHOR, end_effector_index=jnp.array([2]))
+    causes = np.asarray(termination_causes(robot, ref, ids, TerminationParams()))
+    # Mean world-frame body error = the shift; heights and orientations agree exactly.
+    assert causes.tolist() == [False, False, False, fires]
 
 
 def test_reference_height_offset_is_kept_in_relative_targets():
