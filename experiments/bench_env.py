@@ -74,8 +74,10 @@ def _block(x: Any) -> Any:
 class Job:
     """One (env variant, batch size) measurement: lowered, then compiled, then timed."""
 
-    def __init__(self, name: str, num_envs: int, bench: Any, steps: int, seed: int) -> None:
+    def __init__(self, name: str, num_envs: int, bench: Any, steps: int, seed: int,
+                 compiler_options: dict[str, Any] | None = None) -> None:
         self.name, self.num_envs, self.bench, self.steps = name, num_envs, bench, steps
+        self.compiler_options = compiler_options
         self.substeps, self.action_size = bench.substeps, bench.action_size
         k_reset, self.k_run = jax.random.split(jax.random.PRNGKey(seed))
         self.keys = jax.random.split(k_reset, num_envs)
@@ -97,10 +99,10 @@ class Job:
     def compile(self, mode: str) -> None:
         """XLA-compile both programs (releases the GIL: may run in a worker thread)."""
         t0 = time.perf_counter()
-        self._reset_c = self._reset_lowered.compile()
+        self._reset_c = self._reset_lowered.compile(self.compiler_options)
         self.timings["reset_xla_compile_s"] = time.perf_counter() - t0
         t0 = time.perf_counter()
-        self._rollout_c = self._lowered.compile()
+        self._rollout_c = self._lowered.compile(self.compiler_options)
         self.timings["xla_compile_s"] = time.perf_counter() - t0
         t = self.timings
         t["compile_s"] = t["lower_s"] + t["xla_compile_s"]
@@ -300,6 +302,9 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p.add_argument("--raw-physics", action="store_true",
                    help="also time bare batched mjx.step of our model, two variants of it and "
                         "Playground's model at the largest --num-envs (experiments/raw_physics)")
+    p.add_argument("--no-autotune-variant", action="store_true",
+                   help="also time ours at the largest --num-envs compiled with XLA's GPU GEMM "
+                        "autotuning off (xla_gpu_autotune_level=0): compile time vs speed")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, default=DEFAULT_OUT)
     return p.parse_args(argv)
@@ -368,18 +373,24 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         variants.append(("playground", lambda n: PlaygroundBench(
             n, not args.playground_no_dr, args.playground_full_reset)))
 
-    raw_names: list[str] = []
+    largest_only: list[str] = []  # jobs timed at the largest --num-envs only
     if args.raw_physics:
         from experiments.raw_physics import VARIANTS, RawPhysicsBench
 
-        raw_names = [v for v in VARIANTS if args.playground or v != "raw_playground"]
-        for v in raw_names:
+        largest_only = [v for v in VARIANTS if args.playground or v != "raw_playground"]
+        for v in largest_only:
             variants.append((v, lambda n, v=v: RawPhysicsBench(v, n)))
+
+    compiler_options: dict[str, dict[str, Any]] = {}
+    if args.no_autotune_variant:
+        variants.append(("ours_noautotune", lambda n: ours(True)))
+        compiler_options["ours_noautotune"] = {"xla_gpu_autotune_level": 0}
+        largest_only.append("ours_noautotune")
 
     rows: dict[int, dict[str, Any]] = {}
     for n in args.num_envs:
         row: dict[str, Any] = {"num_envs": n}
-        names = [v for v, _ in variants if v not in raw_names or n == max(args.num_envs)]
+        names = [v for v, _ in variants if v not in largest_only or n == max(args.num_envs)]
         for name in dict.fromkeys([*names, "playground"]):
             for col in ("env_sps", "physics_sps", "compile_s"):
                 row[f"{name}_{col}"] = None
@@ -388,9 +399,9 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     builders = dict(variants)
     # The head-to-head columns (ours with DR, playground) first at every size, then ours
     # without DR, so that a --time-budget cut loses the least important numbers.
-    main_names = [v for v, _ in variants if v != "ours_nodr" and v not in raw_names]
+    main_names = [v for v, _ in variants if v != "ours_nodr" and v not in largest_only]
     order = [(n, v) for n in args.num_envs for v in main_names]
-    order += [(max(args.num_envs), v) for v in raw_names]
+    order += [(max(args.num_envs), v) for v in largest_only]
     order += [(n, "ours_nodr") for n in args.num_envs if "ours_nodr" in builders]
     skipped: list[str] = []
 
@@ -417,7 +428,8 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
 
     def new_job(n: int, name: str) -> Job:
         print(f"[bench_env] lower {name} num_envs={n} ...", flush=True)
-        job = Job(name, n, builders[name](n), args.steps, args.seed)
+        job = Job(name, n, builders[name](n), args.steps, args.seed,
+                  compiler_options.get(name))
         job.lower()
         return job
 

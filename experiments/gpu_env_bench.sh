@@ -25,7 +25,7 @@ python3 -c "import jax, mujoco; print('jax', jax.__version__, jax.devices(), 'mu
 
 timeout -s INT "${BENCH_TIMEOUT:-540}" python3 -m experiments.bench_env \
   --num-envs 1024 4096 8192 --steps 50 --repeats 5 --playground --playground-no-dr \
-  --no-ours-nodr --raw-physics --compile-workers 8 --time-budget "${BENCH_TIME_BUDGET:-300}" \
+  --no-ours-nodr --raw-physics --no-autotune-variant --compile-workers 8 --time-budget "${BENCH_TIME_BUDGET:-300}" \
   --out "$OUT/env_throughput.json" 2>&1 | tee "$OUT/bench_env.log"
 rc=${PIPESTATUS[0]}
 
