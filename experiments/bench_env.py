@@ -451,17 +451,23 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
             job = new_job(n, name)
             job.compile("sequential")
             measure(job)
-        if rest and not over_budget():
-            jobs = [new_job(n, name) for n, name in rest]
+        # Then two concurrent groups, the head-to-head sizes before the extras, so that a cut
+        # run keeps the table's rows.
+        groups = [[j for j in rest if j[1] not in largest_only],
+                  [j for j in rest if j[1] in largest_only]]
+        report["concurrent_compile_wall_s"] = []
+        for group in filter(None, groups):
+            if over_budget():
+                skipped.extend(f"{v}@{n}" for n, v in group)
+                continue
+            jobs = [new_job(n, name) for n, name in group]
             mode = f"concurrent ({args.compile_workers} threads, {len(jobs)} jobs)"
             t0 = time.perf_counter()
             with ThreadPoolExecutor(args.compile_workers) as pool:
-                list(pool.map(lambda j: j.compile(mode), jobs))
-            report["concurrent_compile_wall_s"] = time.perf_counter() - t0
+                list(pool.map(lambda j, m=mode: j.compile(m), jobs))
+            report["concurrent_compile_wall_s"].append(time.perf_counter() - t0)
             for job in jobs:  # already compiled: the runs are short, no budget check
                 measure(job, check_budget=False)
-        else:
-            skipped.extend(f"{v}@{n}" for n, v in rest)
     report["skipped_over_time_budget"] = skipped
     report["complete"] = not skipped
     report["total_wall_s"] = time.perf_counter() - t_start

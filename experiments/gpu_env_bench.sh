@@ -9,9 +9,9 @@
 # It writes env_throughput.json (+ the log) into $OUT/ (what comes back) and a copy into
 # experiments/results/ (the JSON is rewritten after every measurement, so a cut run keeps what
 # it measured). Stages: ours and playground at 1024 compiled and timed alone (their compile
-# times are the uncontended ones); then the 8 other jobs (both envs at 4096 and 8192, the four
-# raw-physics variants of experiments/raw_physics.py at 8192) compiled at once in 8 threads;
-# then timed one by one. BENCH_TIME_BUDGET (s, default 300): no compile stage starts after it;
+# times are the uncontended ones); then both envs at 4096 and 8192 compiled at once in 8
+# threads and timed one by one; then the same for the extras at 8192 (the five raw-physics
+# variants of experiments/raw_physics.py, ours with XLA autotuning off). BENCH_TIME_BUDGET (s, default 300): no compile stage starts after it;
 # BENCH_TIMEOUT (s, default 540) kills the benchmark, keeping the call under the 10 min cap.
 set -uo pipefail
 
