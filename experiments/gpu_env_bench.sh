@@ -13,6 +13,7 @@
 # threads and timed one by one; then the same for the extras at 8192 (the five raw-physics
 # variants of experiments/raw_physics.py, ours with XLA autotuning off). BENCH_TIME_BUDGET (s, default 300): no compile stage starts after it;
 # BENCH_TIMEOUT (s, default 540) kills the benchmark, keeping the call under the 10 min cap.
+# BENCH_NUM_ENVS (default "1024 4096 8192"): the sizes, the first one compiled alone.
 set -uo pipefail
 
 source experiments/device_setup.sh
@@ -24,7 +25,7 @@ nvidia-smi -L
 python3 -c "import jax, mujoco; print('jax', jax.__version__, jax.devices(), 'mujoco', mujoco.__version__)"
 
 timeout -s INT "${BENCH_TIMEOUT:-540}" python3 -m experiments.bench_env \
-  --num-envs 1024 4096 8192 --steps 50 --repeats 5 --playground --playground-no-dr \
+  --num-envs ${BENCH_NUM_ENVS:-1024 4096 8192} --steps 50 --repeats 5 --playground --playground-no-dr \
   --no-ours-nodr --raw-physics --no-autotune-variant --compile-workers 8 --time-budget "${BENCH_TIME_BUDGET:-300}" \
   --out "$OUT/env_throughput.json" 2>&1 | tee "$OUT/bench_env.log"
 rc=${PIPESTATUS[0]}
