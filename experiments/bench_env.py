@@ -405,10 +405,9 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     order += [(n, "ours_nodr") for n in args.num_envs if "ours_nodr" in builders]
     skipped: list[str] = []
 
-    def measure(job: Job, check_budget: bool = True) -> None:
-        if check_budget and over_budget():
-            skipped.append(f"{job.name}@{job.num_envs}")
-            return
+    def measure(job: Job) -> None:
+        """Time a compiled job. The budget gates compiles only: a compiled job always runs
+        (its runs take seconds; skipping them would throw its compile away)."""
         print(f"[bench_env] run {job.name} num_envs={job.num_envs} ...", flush=True)
         timings, state = job.run(args.repeats)
         row, name = rows[job.num_envs], job.name
@@ -466,8 +465,8 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
             with ThreadPoolExecutor(args.compile_workers) as pool:
                 list(pool.map(lambda j, m=mode: j.compile(m), jobs))
             report["concurrent_compile_wall_s"].append(time.perf_counter() - t0)
-            for job in jobs:  # already compiled: the runs are short, no budget check
-                measure(job, check_budget=False)
+            for job in jobs:
+                measure(job)
     report["skipped_over_time_budget"] = skipped
     report["complete"] = not skipped
     report["total_wall_s"] = time.perf_counter() - t_start
