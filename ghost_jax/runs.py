@@ -18,6 +18,7 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 import orbax.checkpoint as ocp
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from tensorboardX import SummaryWriter
@@ -137,6 +138,27 @@ class RunLog:
         with self.csv_path.open("a", newline="") as f:
             csv.DictWriter(f, self._fields, extrasaction="ignore").writerow(row)
         self._bar.update(self._task, advance=1, info=info)
+
+    def log_update(self, metrics: dict[str, Any], *, iteration: int, steps_per_iteration: int,
+                   iterations: int, started: float,
+                   shown: tuple[tuple[str, str, str], ...]) -> dict[str, float]:
+        """Write one compiled update's row and return it.
+
+        ``metrics`` holds (iterations,) arrays (other shapes, e.g. per-clip, are left out) and
+        is averaged; the row adds iteration, env_steps, wall_s and steps_per_s (this update's
+        ``iterations * steps_per_iteration`` over the time since ``started``). ``shown``:
+        (label, metric key, format) triples for the progress bar after steps/s.
+        """
+        row = {k: float(np.mean(np.asarray(v))) for k, v in metrics.items()
+               if np.asarray(v).ndim == 1}
+        now = time.time()
+        row.update(iteration=iteration, env_steps=iteration * steps_per_iteration,
+                   wall_s=now - self.t0,
+                   steps_per_s=iterations * steps_per_iteration / (now - started))
+        info = "  ".join([f"{row['steps_per_s']:,.0f} steps/s",
+                          *(f"{label} {row[key]:{fmt}}" for label, key, fmt in shown)])
+        self.write(row, info)
+        return row
 
     def save_or_stop(self, mgr: ocp.CheckpointManager, update: int, iteration: int,
                      tree: Any) -> bool:

@@ -21,7 +21,6 @@ import time
 from pathlib import Path
 
 import jax
-import numpy as np
 import orbax.checkpoint as ocp
 
 from ghost_jax.conditioning.latent_run import check_latent_fits, load_latent_run
@@ -244,13 +243,11 @@ def train_student(
                     f"student parameters became non-finite at update {u}; newest checkpoint kept")
             state = new_state
             iteration = int(state.iteration)
-            env_steps = iteration * cfg.steps_per_iteration
-            row = {k: float(np.mean(np.asarray(v))) for k, v in metrics.items()}
-            row.update(iteration=iteration, env_steps=env_steps, wall_s=time.time() - t0,
-                       steps_per_s=per_update * cfg.steps_per_iteration / (time.time() - tu))
-            run_log.write(row, f"{row['steps_per_s']:,.0f} steps/s  action mse "
-                               f"{row['student/action_mse']:.4f}  fail "
-                               f"{row['episode/failure_rate']:.2f}")
+            run_log.log_update(metrics, iteration=iteration,
+                               steps_per_iteration=cfg.steps_per_iteration,
+                               iterations=per_update, started=tu,
+                               shown=(("action mse", "student/action_mse", ".4f"),
+                                      ("fail", "episode/failure_rate", ".2f")))
             if run_log.save_or_stop(mgr, u, iteration, _saved(state)):
                 break
         mgr.wait_until_finished()

@@ -16,7 +16,6 @@ import time
 from pathlib import Path
 
 import jax
-import numpy as np
 import orbax.checkpoint as ocp
 
 from ghost_jax.envs.config import TrackingConfig
@@ -153,16 +152,12 @@ def train(cfg: RunConfig, run_dir: Path, resume: bool = False, log=print) -> Tra
                 raise NonFiniteParams(
                     f"parameters became non-finite at update {u}; newest checkpoint kept")
             state = new_state
-            row = {k: float(np.mean(np.asarray(v))) for k, v in metrics.items()
-                   if np.asarray(v).ndim == 1}
             iteration = int(state.iteration)
-            env_steps = iteration * cfg.teacher.steps_per_iteration
-            row.update(iteration=iteration, env_steps=env_steps, wall_s=time.time() - t0,
-                       steps_per_s=per_update * cfg.teacher.steps_per_iteration
-                       / (time.time() - tu))
-            run_log.write(row, f"{row['steps_per_s']:,.0f} steps/s  "
-                               f"fail {row['episode/failure_rate']:.2f}  "
-                               f"reward {row['train/reward']:.2f}")
+            run_log.log_update(metrics, iteration=iteration,
+                               steps_per_iteration=cfg.teacher.steps_per_iteration,
+                               iterations=per_update, started=tu,
+                               shown=(("fail", "episode/failure_rate", ".2f"),
+                                      ("reward", "train/reward", ".2f")))
             if run_log.save_or_stop(mgr, u, iteration, checkpoint_tree(state)):
                 break
         mgr.wait_until_finished()
