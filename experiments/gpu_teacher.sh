@@ -1,37 +1,46 @@
 #!/usr/bin/env bash
-# One scripted GPU call: a ΔMoE teacher on one short g1_moves dance clip, then MJX evaluation,
+# One scripted GPU call: a PPO teacher (ΔMoE by default) on g1_moves clips, then MJX evaluation,
 # export and CPU-MuJoCo evaluation of the exported policy (sim-to-sim).
-# Carry [".whl", ".data"]; .data/ holds the clip (copied from ../shared/data, never committed).
-# Writes teacher_single_clip.json, sim2sim.json, metrics.csv, eval.json, policy.npz,
-# sim2sim.png and teacher_run.tgz into $OUT (videos are rendered off the device from policy.npz).
+# Carry [".whl", ".data"]; .data/ holds the clips (copied from ../shared/data, never committed).
+#   MOTIONS  clip files, word-split and globbed (default: one short dance clip); all 47 clips:
+#            MOTIONS='.data/g1_moves/*/*.csv.gz' (folders with an fps.txt of 60)
+#   NETWORK  mlp | moe | dmoe;  NAME  the run and its record (default teacher_single_clip)
+#   MINUTES  the training budget, compile included;  NUM_ENVS, ITERS_PER_UPDATE
+# Writes $NAME.json (with per-category metrics), ${NAME}_sim2sim.json (sim2sim.json for the
+# default NAME), metrics.csv, eval.json, policy.npz, sim2sim.png and ${NAME}_run.tgz
+# (teacher_run.tgz for the default NAME) into $OUT; videos are rendered off the device.
 set -uo pipefail
 source experiments/device_setup.sh  # LOCAL=1: a smoke run here (CPU, installed venv)
 OUT="${OUT:-$PWD/experiments/results}"
-CLIP="${CLIP:-.data/J_ShortDance16_JazzWalk.csv.gz}"
+# shellcheck disable=SC2206  # word-splitting and globbing are the point
+MOTIONS=(${MOTIONS:-.data/J_ShortDance16_JazzWalk.csv.gz})
 MINUTES="${MINUTES:-7}"
+NAME="${NAME:-teacher_single_clip}"
+if [ "$NAME" = teacher_single_clip ]; then S2S=sim2sim ARCHIVE=teacher_run.tgz
+else S2S="${NAME}_sim2sim" ARCHIVE="${NAME}_run.tgz"; fi
 nvidia-smi -L 2>/dev/null
-RUN=runs/teacher_single_clip
-cmd=(python3 -m ghost_jax.cli.main train teacher --out "$RUN" --motions "$CLIP" --fps 60
-     --network dmoe --num-envs "${NUM_ENVS:-4096}" --steps 2000000000 --minutes "$MINUTES"
+RUN="runs/$NAME"
+cmd=(python3 -m ghost_jax.cli.main train teacher --out "$RUN" --motions "${MOTIONS[@]}" --fps 60
+     --network "${NETWORK:-dmoe}" --num-envs "${NUM_ENVS:-4096}" --steps 2000000000 --minutes "$MINUTES"
      --iterations-per-update "${ITERS_PER_UPDATE:-10}" --checkpoint-every 10)
 # A run left on this warm machine by the last call, or one that came back from an earlier call
-# (.data/teacher_run.tgz), continues from its checkpoint.
+# (.data/$ARCHIVE), continues from its checkpoint.
 if [ -d "$RUN/checkpoints" ]; then cmd+=(--resume)
-elif [ -f .data/teacher_run.tgz ]; then tar xzf .data/teacher_run.tgz && cmd+=(--resume); fi
+elif [ -f ".data/$ARCHIVE" ]; then tar xzf ".data/$ARCHIVE" && cmd+=(--resume); fi
 echo "${cmd[*]}"
 "${cmd[@]}" 2>&1 | grep -v "Failed to import" | tail -20
 cp "$RUN/metrics.csv" "$RUN/eval.json" "$OUT/" 2>/dev/null
 # Sim-to-sim: export, evaluate the policy file in CPU MuJoCo on the same clip.
 python3 -m ghost_jax.cli.main export "$RUN" "$OUT/policy.npz" 2>&1 | grep -v "Failed to import" | tail -2
-python3 -m ghost_jax.cli.main eval "$OUT/policy.npz" --sim mujoco --motions "$CLIP" --json \
+python3 -m ghost_jax.cli.main eval "$OUT/policy.npz" --sim mujoco --motions "${MOTIONS[@]}" --json \
   --out "$RUN/sim2sim" > "$RUN/mujoco_eval.json" 2>"$RUN/mujoco_eval.err"; tail -3 "$RUN/mujoco_eval.err"
 cp "$RUN/sim2sim/sim2sim.png" "$OUT/" 2>/dev/null
 # The run (config, metrics, newest checkpoint) comes back as one file, to resume or distil from.
 latest=$(ls -d "$RUN"/checkpoints/[0-9]* 2>/dev/null | sort -V | tail -1)
-tar czf "$OUT/teacher_run.tgz" "$RUN/config.json" "$RUN/metrics.csv" "$RUN/eval.json" "$latest"
-python3 - "$RUN" "$OUT" "${cmd[*]}" <<'PY'
+tar czf "$OUT/$ARCHIVE" "$RUN/config.json" "$RUN/metrics.csv" "$RUN/eval.json" "$latest"
+python3 - "$RUN" "$OUT" "$NAME" "$S2S" "${cmd[*]}" <<'PY'
 import csv, datetime, json, os, subprocess, sys
-run, out, command = sys.argv[1:]
+run, out, name, s2s_name, command = sys.argv[1:]
 import jax
 rows = list(csv.DictReader(open(f"{run}/metrics.csv")))
 ev = json.load(open(f"{run}/eval.json"))
@@ -43,11 +52,12 @@ rec = {
     "train_minutes": float(rows[-1]["wall_s"]) / 60, "env_steps": int(rows[-1]["env_steps"]),
     "steps_per_s_last": float(rows[-1]["steps_per_s"]),
     "success": ev["overall"]["success"], "e_mpjpe": ev["overall"]["e_mpjpe"],
-    "e_mpkpe": ev["overall"]["e_mpkpe"], "clips": ev["clips"],
+    "e_mpkpe": ev["overall"]["e_mpkpe"], "per_category": ev.get("per_category"),
+    "clips": ev["clips"],
     "curve": [{k: float(r[k]) for k in ("wall_s", "env_steps", "episode/failure_rate",
                                          "train/reward", "env/error/mpkpe")} for r in rows],
 }
-json.dump(rec, open(f"{out}/teacher_single_clip.json", "w"), indent=1)
+json.dump(rec, open(f"{out}/{name}.json", "w"), indent=1)
 try:
     mj = json.loads(open(f"{run}/mujoco_eval.json").read())
     pick = lambda o: {k: o[k] for k in ("success", "e_mpjpe", "e_mpkpe")}
@@ -55,7 +65,7 @@ try:
            "policy": f"{run} (teacher, {rec['network']}, {rec['env_steps']} env steps)",
            "clips": list(ev["clips"]), "mjx": pick(ev["overall"]), "mujoco": pick(mj["overall"]),
            "mujoco_clips": mj["clips"]}
-    json.dump(s2s, open(f"{out}/sim2sim.json", "w"), indent=1)
+    json.dump(s2s, open(f"{out}/{s2s_name}.json", "w"), indent=1)
     print("sim2sim", json.dumps({"mjx": s2s["mjx"], "mujoco": s2s["mujoco"]}))
 except Exception as err:  # the teacher record stands on its own
     print("no sim2sim record:", err)

@@ -16,7 +16,7 @@ import numpy as np
 
 from ghost_jax.envs.config import default_params, eval_params
 from ghost_jax.envs.tracking import EnvState, TrackingEnv
-from ghost_jax.eval.metrics import FAIL_MPKPE, STEP_METRICS
+from ghost_jax.eval.metrics import STEP_METRICS, episode_success
 
 Policy = Callable[[jax.Array], jax.Array]  # raw actor obs (N, A_obs) -> action (N, A)
 # (batched env state (N,), control step () int32) -> action (N, A): policies that need more
@@ -59,8 +59,22 @@ def eval_steps(env: TrackingEnv) -> int:
     return int(np.max(np.asarray(env.lib.clip_length))) + 1
 
 
-def summarize(records: dict, clip_names: tuple[str, ...]) -> dict:
-    """Per-clip and overall success, E_mpjpe (rad), E_mpkpe (m, global and local), E_vel."""
+METRIC_KEYS = ("success", "e_mpjpe", "e_mpkpe", "e_mpkpe_local", "e_vel")
+
+
+def summarize(records: dict, clip_names: tuple[str, ...],
+              categories: tuple[str, ...] | None = None) -> dict:
+    """Per-clip, per-category and overall success, E_mpjpe (rad), E_mpkpe (m, global and
+    local), E_vel.
+
+    Args:
+      records: name -> (T, C) per-step arrays (``error/*``, ``termination``, ``truncation``,
+        ``done``) of C clips played from their first frame.
+      clip_names: (C,) names; categories: (C,) labels (``MotionLibrary.clip_categories``).
+
+    Returns ``{"overall": {...}, "clips": {name: {...}}}`` and, with ``categories``,
+    ``"per_category": {label: {...metric means, "clips": n}}``; every mean is over clips.
+    """
     rec = {k: np.asarray(v) for k, v in records.items()}
     done = rec["done"] > 0
     num_steps = done.shape[0]
@@ -70,18 +84,29 @@ def summarize(records: dict, clip_names: tuple[str, ...]) -> dict:
         alive = slice(0, first_done[c] + 1)
         mpkpe = rec["error/mpkpe"][alive, c]
         reached_end = bool(rec["truncation"][first_done[c], c] > 0)
-        failed = bool(rec["termination"][alive, c].any()) or bool(np.any(mpkpe > FAIL_MPKPE))
         per_clip[name] = {
-            "success": float(reached_end and not failed),
+            "success": float(episode_success(mpkpe, rec["termination"][alive, c], reached_end)),
             "steps": int(first_done[c] + 1),
             "e_mpjpe": float(rec["error/mpjpe"][alive, c].mean()),
             "e_mpkpe": float(mpkpe.mean()),
             "e_mpkpe_local": float(rec["error/mpkpe_local"][alive, c].mean()),
             "e_vel": float(rec["error/vel"][alive, c].mean()),
         }
-    keys = ("success", "e_mpjpe", "e_mpkpe", "e_mpkpe_local", "e_vel")
-    overall = {k: float(np.mean([v[k] for v in per_clip.values()])) for k in keys}
-    return {"overall": overall, "clips": per_clip}
+    result = {"overall": _mean(list(per_clip.values())), "clips": per_clip}
+    if categories is not None:
+        if len(categories) != len(clip_names):
+            raise ValueError(f"{len(categories)} categories for {len(clip_names)} clips")
+        rows = list(per_clip.values())
+        result["per_category"] = {
+            cat: {**_mean([r for r, c in zip(rows, categories, strict=True) if c == cat]),
+                  "clips": categories.count(cat)}
+            for cat in dict.fromkeys(categories)
+        }
+    return result
+
+
+def _mean(rows: list[dict]) -> dict[str, float]:
+    return {k: float(np.mean([r[k] for r in rows])) for k in METRIC_KEYS}
 
 
 def evaluate(env: TrackingEnv, policy: Policy, key: jax.Array | None = None) -> dict:
@@ -93,4 +118,4 @@ def evaluate(env: TrackingEnv, policy: Policy, key: jax.Array | None = None) -> 
     key = jax.random.PRNGKey(0) if key is None else key
     run = jax.jit(rollout_clips, static_argnums=(1, 3))
     records = run(env, lambda state, _: policy(state.obs.actor), key, eval_steps(env))
-    return summarize(records, env.lib.clip_names)
+    return summarize(records, env.lib.clip_names, env.lib.clip_categories)

@@ -9,6 +9,7 @@ per-clip offsets and lengths, so ``frame_at(lib, clip, t)`` is a gather plus an 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -82,6 +83,13 @@ class MotionLibrary:
     def clip_duration(self, clip: jax.Array) -> jax.Array:
         """Seconds from a clip's first to last frame; broadcasts over ``clip``."""
         return (self.clip_length[clip] - 1).astype(jnp.float32) / self.fps
+
+    @property
+    def clip_categories(self) -> tuple[str, ...]:
+        """(C,) each clip's category: its file's folder name (``dance``, ``karate``, ... in
+        g1_moves), ``builtin`` for generated clips."""
+        return tuple("builtin" if src == "builtin" else Path(src).parent.name or "."
+                     for src in self.clip_sources)
 
     def clip_frames(self, clip: int) -> MotionFrame:
         """All frames of one clip (host-side indexing, for evaluation and export)."""

@@ -80,7 +80,7 @@ def _evaluate(
     num_steps = eval_steps(env)
     key = jax.random.PRNGKey(0) if key is None else key
     return [summarize(_run(env, act, params, latents, jnp.float32(s), key, num_steps=num_steps),
-                      env.lib.clip_names) for s in sigmas]
+                      env.lib.clip_names, env.lib.clip_categories) for s in sigmas]
 
 
 def evaluate_student(
