@@ -157,7 +157,7 @@ def run_play(cmd: Play) -> int:
 
 def run_sim_eval(cmd: SimEval) -> int:
     from ghost_jax.eval import mujoco_sim
-    from ghost_jax.eval.report import write_report
+    from ghost_jax.eval.report import result_lines, write_report
     from ghost_jax.motion.library import load_clips
     from ghost_jax.robots import load_robot
 
@@ -177,14 +177,8 @@ def run_sim_eval(cmd: SimEval) -> int:
     if cmd.json:
         print(json.dumps({k: v for k, v in result.items() if k != "series"}, indent=1))
         return 0
-    o = result["overall"]
-    for name, r in result["clips"].items():
-        cause = result["series"][name]["cause"]
-        print(f"{name:32s} success {r['success']:.0f}  E_mpjpe {r['e_mpjpe']:.3f} rad  "
-              f"E_mpkpe {r['e_mpkpe']:.3f} m  ({r['steps']} steps"
-              + (f", {cause.split('/')[-1]})" if cause else ")"))
-    print(f"overall (MuJoCo): success {o['success']:.3f}  E_mpjpe {o['e_mpjpe']:.3f} rad  "
-          f"E_mpkpe {o['e_mpkpe']:.3f} m  ({files['json']}, {files['png']})")
+    print("\n".join(result_lines(result, "overall (MuJoCo)",
+                                  f"{files['json']}, {files['png']}")))
     if mjx is not None:
         print(f"overall (MJX, eval.json): success {mjx['success']:.3f}  "
               f"E_mpjpe {mjx['e_mpjpe']:.3f} rad  E_mpkpe {mjx['e_mpkpe']:.3f} m")

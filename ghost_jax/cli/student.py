@@ -116,6 +116,7 @@ def run_train_student(cmd: TrainStudent) -> int:
 
 
 def run_eval_student(cmd: EvalStudent) -> int:
+    from ghost_jax.eval.report import result_lines
     from ghost_jax.runs import read_run_config, run_kind
     from ghost_jax.student import evaluate, loop
 
@@ -137,12 +138,7 @@ def run_eval_student(cmd: EvalStudent) -> int:
     if cmd.json:
         print(json.dumps({"eval": result, "noise_sweep": sweep} if sweep else result, indent=1))
         return 0
-    for name, r in result["clips"].items():
-        print(f"{name:32s} success {r['success']:.0f}  E_mpjpe {r['e_mpjpe']:.3f} rad  "
-              f"E_mpkpe {r['e_mpkpe']:.3f} m  ({r['steps']} steps)")
-    o = result["overall"]
-    print(f"overall: success {o['success']:.3f}  E_mpjpe {o['e_mpjpe']:.3f} rad  "
-          f"E_mpkpe {o['e_mpkpe']:.3f} m  (eval.json in {cmd.run_dir})")
+    print("\n".join(result_lines(result, where=f"eval.json in {cmd.run_dir}")))
     if sweep:
         for r in sweep["results"]:
             o = r["overall"]

@@ -94,6 +94,7 @@ def run_eval(cmd: Eval) -> int:
     import jax
 
     from ghost_jax.eval.mjx_eval import evaluate
+    from ghost_jax.eval.report import result_lines
     from ghost_jax.runs import read_run_config, run_kind
     from ghost_jax.teacher import loop
 
@@ -116,10 +117,5 @@ def run_eval(cmd: Eval) -> int:
     if cmd.json:
         print(json.dumps(result, indent=1))
     else:
-        o = result["overall"]
-        for name, r in result["clips"].items():
-            print(f"{name:32s} success {r['success']:.0f}  E_mpjpe {r['e_mpjpe']:.3f} rad  "
-                  f"E_mpkpe {r['e_mpkpe']:.3f} m  ({r['steps']} steps)")
-        print(f"overall: success {o['success']:.3f}  E_mpjpe {o['e_mpjpe']:.3f} rad  "
-              f"E_mpkpe {o['e_mpkpe']:.3f} m  (eval.json in {cmd.run_dir})")
+        print("\n".join(result_lines(result, where=f"eval.json in {cmd.run_dir}")))
     return 0

@@ -17,6 +17,30 @@ import numpy as np
 from ghost_jax.eval.metrics import FAIL_MPKPE
 
 
+def _metrics_text(r: dict) -> str:
+    return (f"success {r['success']:.3f}  E_mpjpe {r['e_mpjpe']:.3f} rad  "
+            f"E_mpkpe {r['e_mpkpe']:.3f} m")
+
+
+def result_lines(result: dict, label: str = "overall", where: str = "") -> list[str]:
+    """Console lines of a ``summarize`` result: one per clip (success, errors, steps and, with
+    ``series``, the termination cause), one per category when there are several, then
+    ``label: ...`` (``where`` appended in parentheses)."""
+    series = result.get("series") or {}
+    lines = []
+    for name, r in result["clips"].items():
+        cause = (series.get(name) or {}).get("cause")
+        lines.append(f"{name:32s} success {r['success']:.0f}  E_mpjpe {r['e_mpjpe']:.3f} rad  "
+                     f"E_mpkpe {r['e_mpkpe']:.3f} m  ({r['steps']} steps"
+                     + (f", {cause.split('/')[-1]})" if cause else ")"))
+    categories = result.get("per_category") or {}
+    if len(categories) > 1:
+        lines += [f"{cat + ' (' + str(r['clips']) + ' clips)':32s} {_metrics_text(r)}"
+                  for cat, r in categories.items()]
+    lines.append(f"{label}: {_metrics_text(result['overall'])}" + (f"  ({where})" if where else ""))
+    return lines
+
+
 def worst_clips(result: dict, k: int = 3) -> list[str]:
     """Names of the ``k`` worst clips: failures first, then the highest mean E_mpkpe."""
     clips = result["clips"]
@@ -91,4 +115,4 @@ def write_report(result: dict, out_dir: str | os.PathLike, name: str = "sim2sim"
     return {"json": json_path, "png": png}
 
 
-__all__ = ["plot_summary", "worst_clips", "write_report"]
+__all__ = ["plot_summary", "result_lines", "worst_clips", "write_report"]

@@ -56,3 +56,16 @@ def test_clip_categories_from_folders():
     lib = lib.replace(clip_sources=("builtin", "/d/g1_moves/dance/J.csv.gz",
                                     "rel/karate/M.csv.gz", "x.npz"))
     assert lib.clip_categories == ("builtin", "dance", "karate", ".")
+
+
+def test_result_lines_per_clip_category_and_overall():
+    from ghost_jax.eval.report import result_lines
+
+    out = summarize(_records(), ("a", "b", "c"), ("dance", "karate", "dance"))
+    lines = result_lines(out, where="eval.json")
+    assert len(lines) == 3 + 2 + 1
+    assert lines[2].startswith("c ") and "(2 steps)" in lines[2]
+    assert lines[3].startswith("dance (2 clips)") and "success 0.500" in lines[3]
+    assert lines[-1].startswith("overall: success 0.333") and lines[-1].endswith("(eval.json)")
+    one = summarize(_records(), ("a", "b", "c"), ("dance",) * 3)
+    assert len(result_lines(one)) == 4  # a single category adds no line
