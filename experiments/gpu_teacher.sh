@@ -43,6 +43,12 @@ import csv, datetime, json, os, subprocess, sys
 run, out, name, s2s_name, command = sys.argv[1:]
 import jax
 rows = list(csv.DictReader(open(f"{run}/metrics.csv")))
+def num(x):  # metrics.csv cell -> float, or None where not measured (NaN, missing column)
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        return None
+    return v if v == v else None
 ev = json.load(open(f"{run}/eval.json"))
 cfg = json.load(open(f"{run}/config.json"))
 rec = {
@@ -54,8 +60,9 @@ rec = {
     "success": ev["overall"]["success"], "e_mpjpe": ev["overall"]["e_mpjpe"],
     "e_mpkpe": ev["overall"]["e_mpkpe"], "per_category": ev.get("per_category"),
     "clips": ev["clips"],
-    "curve": [{k: float(r[k]) for k in ("wall_s", "env_steps", "episode/failure_rate",
-                                         "train/reward", "env/error/mpkpe")} for r in rows],
+    "curve": [{k: num(r.get(k)) for k in ("wall_s", "env_steps", "episode/failure_rate",
+                                           "train/reward", "env/error/mpkpe", "eval/success",
+                                           "eval/e_mpjpe", "eval/e_mpkpe")} for r in rows],
 }
 json.dump(rec, open(f"{out}/{name}.json", "w"), indent=1)
 try:

@@ -1,4 +1,6 @@
-"""Plot teacher learning curves (failure rate and E_mpkpe vs wall-clock) from result JSONs.
+"""Plot teacher learning curves vs wall-clock from result JSONs: MJX evaluation success (the
+``eval/success`` points of runs that evaluated during training), training episodes not failing,
+and E_mpkpe.
 
 Usage: python -m experiments.plot_curves experiments/results/teacher_*.json --out PNG
 Each JSON is a record written by a GPU teacher run (its "curve" list of per-update rows).
@@ -21,19 +23,27 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("records", nargs="+", type=Path)
     parser.add_argument("--out", type=Path, default=Path("experiments/results/teacher_curves.png"))
     args = parser.parse_args(argv)
-    fig, (ax_fail, ax_err) = plt.subplots(1, 2, figsize=(10, 3.8))
+    fig, (ax_succ, ax_fail, ax_err) = plt.subplots(1, 3, figsize=(14, 3.8))
     for path in args.records:
         rec = json.loads(path.read_text())
         curve = rec["curve"]
         minutes = [r["wall_s"] / 60 for r in curve]
         label = f"{rec['network']} {path.stem} ({rec['device']})"
+        evals = [(r["wall_s"] / 60, r["eval/success"]) for r in curve
+                 if r.get("eval/success") is not None]
+        if evals:
+            ax_succ.plot(*zip(*evals, strict=True), marker="o", label=label)
         ax_fail.plot(minutes, [1 - r["episode/failure_rate"] for r in curve], label=label)
         ax_err.plot(minutes, [r["env/error/mpkpe"] for r in curve], label=label)
+    ax_succ.set(xlabel="wall-clock (min, compile included)", ylabel="success (MJX, all clips)",
+                ylim=(-0.02, 1.02), title="evaluation success")
     ax_fail.set(xlabel="wall-clock (min, compile included)", ylabel="1 - episode failure rate",
                 ylim=(0, 1.02), title="training episodes not failing")
     ax_err.set(xlabel="wall-clock (min, compile included)", ylabel="E_mpkpe (m)",
                title="mean tracked-body error (training)")
     ax_fail.legend(fontsize=7)
+    if ax_succ.lines:
+        ax_succ.legend(fontsize=7)
     fig.tight_layout()
     args.out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.out, dpi=120)

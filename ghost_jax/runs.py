@@ -84,6 +84,16 @@ def expect_kind(run_dir: Path, kind: str) -> dict:
     return config
 
 
+def write_eval(run_dir: Path, result: dict, iteration: int, env_steps: int, **extra: Any
+               ) -> dict:
+    """Write an evaluation ``result`` (``mjx_eval.summarize`` format) as ``run_dir/eval.json``
+    with the run, its iteration and env steps (and ``extra`` fields); returns what it wrote."""
+    result = {**result, "run": str(run_dir), "iteration": int(iteration),
+              "env_steps": int(env_steps), **extra}
+    (Path(run_dir) / "eval.json").write_text(json.dumps(result, indent=1))
+    return result
+
+
 class RunLog:
     """``metrics.csv`` + TensorBoard scalars + a rich progress bar + the checkpoint schedule
     and wall-clock budget of a training call, as a context manager.
@@ -126,46 +136,63 @@ class RunLog:
     def write(self, row: dict[str, float], info: str) -> None:
         """One update's scalars (keyed by ``row["env_steps"]`` in TensorBoard) and bar text.
 
-        The CSV's columns are the first row's; later rows fill those columns.
+        The CSV's columns are the first row's (a resumed run keeps the file's header); later
+        rows fill those columns.
         """
         for k, v in row.items():
-            self._writer.add_scalar(k, v, row["env_steps"])
+            if np.isfinite(v):  # NaN marks "not measured this update" (e.g. eval/*)
+                self._writer.add_scalar(k, v, row["env_steps"])
         if self._fields is None:
-            self._fields = sorted(row)
             if self._new_csv:
+                self._fields = sorted(row)
                 with self.csv_path.open("w", newline="") as f:
                     csv.DictWriter(f, self._fields).writeheader()
+            else:  # a resumed run appends under the header it already has
+                with self.csv_path.open(newline="") as f:
+                    self._fields = next(csv.reader(f), None) or sorted(row)
         with self.csv_path.open("a", newline="") as f:
             csv.DictWriter(f, self._fields, extrasaction="ignore").writerow(row)
         self._bar.update(self._task, advance=1, info=info)
 
     def log_update(self, metrics: dict[str, Any], *, iteration: int, steps_per_iteration: int,
-                   iterations: int, started: float,
-                   shown: tuple[tuple[str, str, str], ...]) -> dict[str, float]:
+                   iterations: int, started: float, finished: float | None = None,
+                   shown: tuple[tuple[str, str, str], ...],
+                   extra: dict[str, float] | None = None) -> dict[str, float]:
         """Write one compiled update's row and return it.
 
         ``metrics`` holds (iterations,) arrays (other shapes, e.g. per-clip, are left out) and
         is averaged; the row adds iteration, env_steps, wall_s and steps_per_s (this update's
-        ``iterations * steps_per_iteration`` over the time since ``started``). ``shown``:
-        (label, metric key, format) triples for the progress bar after steps/s.
+        ``iterations * steps_per_iteration`` over ``finished - started``, ``finished``
+        defaulting to now) and the ``extra`` scalars. ``shown``: (label, key, format) triples
+        for the progress bar after steps/s (NaN values are left off).
         """
         row = {k: float(np.mean(np.asarray(v))) for k, v in metrics.items()
                if np.asarray(v).ndim == 1}
         now = time.time()
+        finished = now if finished is None else finished
         row.update(iteration=iteration, env_steps=iteration * steps_per_iteration,
                    wall_s=now - self.t0,
-                   steps_per_s=iterations * steps_per_iteration / (now - started))
+                   steps_per_s=iterations * steps_per_iteration / (finished - started))
+        row.update(extra or {})
         info = "  ".join([f"{row['steps_per_s']:,.0f} steps/s",
-                          *(f"{label} {row[key]:{fmt}}" for label, key, fmt in shown)])
+                          *(f"{label} {row[key]:{fmt}}" for label, key, fmt in shown
+                            if np.isfinite(row.get(key, np.nan)))])
         self.write(row, info)
         return row
 
+    def out_of_time(self) -> bool:
+        """The call's wall-clock budget is spent."""
+        return self.max_minutes is not None and time.time() - self.t0 > 60 * self.max_minutes
+
     def save_or_stop(self, mgr: ocp.CheckpointManager, update: int, iteration: int,
-                     tree: Any) -> bool:
+                     tree: Any, out_of_time: bool | None = None) -> bool:
         """Save ``tree`` as checkpoint ``iteration`` when due (every ``checkpoint_every``
-        updates, after the last one, or when the budget is spent); True: budget spent, stop."""
-        out_of_time = (self.max_minutes is not None
-                       and time.time() - self.t0 > 60 * self.max_minutes)
+        updates, after the last one, or when the budget is spent); True: budget spent, stop.
+
+        ``out_of_time``: the caller's reading of ``out_of_time()`` for this update (so that
+        what it did for a final update and this stop agree); None reads it now.
+        """
+        out_of_time = self.out_of_time() if out_of_time is None else out_of_time
         if (update + 1) % self.checkpoint_every == 0 or update + 1 == self.total or out_of_time:
             mgr.save(iteration, args=ocp.args.StandardSave(tree))
         if out_of_time:

@@ -117,7 +117,7 @@ def run_train_student(cmd: TrainStudent) -> int:
 
 def run_eval_student(cmd: EvalStudent) -> int:
     from ghost_jax.eval.report import result_lines
-    from ghost_jax.runs import read_run_config, run_kind
+    from ghost_jax.runs import read_run_config, run_kind, write_eval
     from ghost_jax.student import evaluate, loop
 
     kind = run_kind(read_run_config(cmd.run_dir))
@@ -126,9 +126,8 @@ def run_eval_student(cmd: EvalStudent) -> int:
     run = loop.load_student_run(cmd.run_dir, cmd.motions, cmd.fps, log=_stderr)
     result = evaluate.evaluate_student(run.env, run.dagger.act, run.params, run.latents,
                                        cmd.noise)
-    result.update(run=str(cmd.run_dir), iteration=run.iteration, noise=cmd.noise,
-                  env_steps=run.iteration * run.cfg.steps_per_iteration)
-    (cmd.run_dir / "eval.json").write_text(json.dumps(result, indent=1))
+    result = write_eval(cmd.run_dir, result, run.iteration,
+                        run.iteration * run.cfg.steps_per_iteration, noise=cmd.noise)
     sweep = None
     if cmd.noise_sweep:
         sweep = evaluate.noise_sweep(run.env, run.dagger.act, run.params, run.latents,

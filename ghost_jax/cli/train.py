@@ -39,6 +39,8 @@ class TrainTeacher:
     resume: bool = False
     evaluate: bool = True
     """Evaluate every clip in MJX after training (writes eval.json)."""
+    eval_every: int = 10
+    """Also evaluate every N updates (eval/success etc. in metrics.csv; 0: at the end only)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -69,13 +71,17 @@ def run_train(cmd: TrainTeacher) -> int:
     cfg = loop.RunConfig(teacher=teacher, motions=cmd.motions, motion_fps=cmd.fps,
                          seed=cmd.seed, total_steps=cmd.steps,
                          checkpoint_every=cmd.checkpoint_every, max_minutes=cmd.minutes,
+                         eval_every=cmd.eval_every if cmd.evaluate else None,
                          devices=cmd.devices)
     if cmd.network == "dmoe":
         cfg = _with_dmoe(cfg)
     loop.train(cfg, cmd.out, resume=cmd.resume)
     print(f"run directory: {cmd.out} (config.json, checkpoints/, metrics.csv, tb/)")
-    if cmd.evaluate:
-        return run_eval(Eval(cmd.out))
+    if cmd.evaluate:  # the loop evaluated after its last update
+        from ghost_jax.eval.report import result_lines
+
+        result = json.loads((cmd.out / "eval.json").read_text())
+        print("\n".join(result_lines(result, where=f"eval.json in {cmd.out}")))
     return 0
 
 
@@ -95,7 +101,7 @@ def run_eval(cmd: Eval) -> int:
 
     from ghost_jax.eval.mjx_eval import evaluate
     from ghost_jax.eval.report import result_lines
-    from ghost_jax.runs import read_run_config, run_kind
+    from ghost_jax.runs import read_run_config, run_kind, write_eval
     from ghost_jax.teacher import loop
 
     if run_kind(read_run_config(cmd.run_dir)) == "student":
@@ -110,10 +116,9 @@ def run_eval(cmd: Eval) -> int:
     def policy(obs: jax.Array) -> jax.Array:
         return teacher.policy(state.ppo.params, state.actor_norm, obs)
 
-    result = evaluate(env, policy)
-    result.update(run=str(cmd.run_dir), iteration=int(state.iteration),
-                  env_steps=int(state.iteration) * cfg.teacher.steps_per_iteration)
-    (cmd.run_dir / "eval.json").write_text(json.dumps(result, indent=1))
+    iteration = int(state.iteration)
+    result = write_eval(cmd.run_dir, evaluate(env, policy), iteration,
+                        iteration * cfg.teacher.steps_per_iteration)
     if cmd.json:
         print(json.dumps(result, indent=1))
     else:

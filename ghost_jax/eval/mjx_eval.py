@@ -3,12 +3,18 @@
 No domain randomisation, no observation or reset noise, no time-out: an episode ends at the
 clip's end (success if nothing failed on the way, see ``metrics.episode_success``) or at the
 first termination. Errors are averaged over the steps the robot was alive.
+
+``Evaluator`` compiles that rollout once for a parameterised policy, optionally ahead of time
+in a worker thread, so a training loop can evaluate every few updates without waiting for the
+compile and reuse it for its final evaluation.
 """
 
 from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -109,13 +115,55 @@ def _mean(rows: list[dict]) -> dict[str, float]:
     return {k: float(np.mean([r[k] for r in rows])) for k in METRIC_KEYS}
 
 
+ParamPolicy = Callable[[Any, jax.Array], jax.Array]  # (params, raw actor obs (C, A_obs)) -> (C, A)
+
+
+class Evaluator:
+    """Every clip of ``env.lib`` played once by ``policy(params, obs)``; compiled once.
+
+    ``start_compile(params)`` compiles for the shapes of ``params`` in a worker thread (the
+    caller goes on, e.g. training); ``evaluator(params)`` waits for that compile (or jits on
+    first use) and returns ``summarize``'s result. Parameters are fetched to the host first, so
+    any sharding works.
+    """
+
+    def __init__(self, env: TrackingEnv, policy: ParamPolicy, key: jax.Array | None = None
+                 ) -> None:
+        self.env = evaluation_env(env)
+        num_steps = eval_steps(self.env)
+        key = jax.random.PRNGKey(0) if key is None else key
+
+        def run(env: TrackingEnv, params: Any) -> dict:
+            return rollout_clips(env, lambda state, _: policy(params, state.obs.actor), key,
+                                 num_steps)
+
+        self._jit = jax.jit(run)
+        self._compiled: Future | None = None
+
+    def start_compile(self, params: Any) -> None:
+        """Compile for ``params``' shapes and dtypes in a background thread."""
+        spec = jax.tree.map(lambda x: jax.ShapeDtypeStruct(np.shape(x), x.dtype), params)
+        pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="eval-compile")
+        self._compiled = pool.submit(lambda: self._jit.lower(self.env, spec).compile())
+        pool.shutdown(wait=False)
+
+    def __call__(self, params: Any) -> dict:
+        params = jax.device_get(params)
+        run = self._jit if self._compiled is None else self._compiled.result()
+        lib = self.env.lib
+        return summarize(run(self.env, params), lib.clip_names, lib.clip_categories)
+
+
 def evaluate(env: TrackingEnv, policy: Policy, key: jax.Array | None = None) -> dict:
     """Evaluate ``policy`` (of the actor observation) on every clip of ``env.lib``.
 
     See ``summarize`` for the result; policies that read the env state use ``rollout_clips``.
     """
-    env = evaluation_env(env)
-    key = jax.random.PRNGKey(0) if key is None else key
-    run = jax.jit(rollout_clips, static_argnums=(1, 3))
-    records = run(env, lambda state, _: policy(state.obs.actor), key, eval_steps(env))
-    return summarize(records, env.lib.clip_names, env.lib.clip_categories)
+    return Evaluator(env, lambda _, obs: policy(obs), key)(None)
+
+
+def eval_row(result: dict | None) -> dict[str, float]:
+    """``eval/<metric>`` scalars of a result's ``overall`` for metrics.csv / TensorBoard; NaN
+    for every metric without a result (an update that was not evaluated)."""
+    overall = result["overall"] if result is not None else {}
+    return {f"eval/{k}": float(overall.get(k, np.nan)) for k in METRIC_KEYS}

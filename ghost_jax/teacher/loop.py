@@ -2,7 +2,11 @@
 
 A run directory holds ``config.json`` (everything needed to rebuild env and network),
 ``checkpoints/`` (orbax, the last ``keep`` saves), ``metrics.csv``, TensorBoard event files and,
-after evaluation, ``eval.json``. ``--resume`` restores the newest checkpoint (network,
+after evaluation, ``eval.json``. With ``eval_every`` set, the loop evaluates every clip in MJX
+(``mjx_eval.Evaluator``, compiled in a worker thread while training runs) every
+``eval_every`` updates and after the last update of the call, logs ``eval/success`` etc. in
+the same rows as the training metrics (NaN in the other rows: success vs wall-clock) and writes
+the final result to ``eval.json``. ``--resume`` restores the newest checkpoint (network,
 optimiser, normalisers, sampler, iteration, key) and continues; environments restart from
 fresh resets. Parameters that turn non-finite stop the run without saving them, so the newest
 checkpoint stays the last good one.
@@ -20,10 +24,11 @@ import orbax.checkpoint as ocp
 
 from ghost_jax.envs.config import TrackingConfig
 from ghost_jax.envs.tracking import TrackingEnv, make_tracking_env
+from ghost_jax.eval.mjx_eval import Evaluator, eval_row
 from ghost_jax.motion.library import DEFAULT_FPS, build_library, load_clips
 from ghost_jax.nets.actor_critic import config_from_dict, config_to_dict
 from ghost_jax.robots import load_robot
-from ghost_jax.runs import NonFiniteParams, RunLog, restore_newest
+from ghost_jax.runs import NonFiniteParams, RunLog, restore_newest, write_eval
 from ghost_jax.teacher.train import (
     Teacher,
     TeacherConfig,
@@ -48,6 +53,9 @@ class RunConfig:
     checkpoint_every: int = 5  # updates
     keep: int = 3
     max_minutes: float | None = None  # wall-clock budget of this call (checkpoint, then stop)
+    # MJX evaluation of every clip every this many updates and after the call's last update
+    # (0: after the last only; None: none, e.g. for throughput runs).
+    eval_every: int | None = None
     devices: int = 1  # data-parallel over this many local devices (teacher/parallel.py)
 
     def num_updates(self) -> int:
@@ -141,6 +149,10 @@ def train(cfg: RunConfig, run_dir: Path, resume: bool = False, log=print) -> Tra
     per_update = cfg.teacher.iterations_per_update
     first = int(state.iteration) // per_update
     total = cfg.num_updates()
+    evaluator, result = None, None
+    if cfg.eval_every is not None:
+        evaluator = Evaluator(env, lambda p, obs: teacher.policy(p[0], p[1], obs))
+        evaluator.start_compile(_policy_params(state))
     options = ocp.CheckpointManagerOptions(max_to_keep=cfg.keep)
     with ocp.CheckpointManager(ckpt_dir, options=options) as mgr, RunLog(
             run_dir, "teacher", total, first, resume, checkpoint_every=cfg.checkpoint_every,
@@ -152,13 +164,31 @@ def train(cfg: RunConfig, run_dir: Path, resume: bool = False, log=print) -> Tra
                 raise NonFiniteParams(
                     f"parameters became non-finite at update {u}; newest checkpoint kept")
             state = new_state
+            finished = time.time()
             iteration = int(state.iteration)
+            stop = run_log.out_of_time()
+            result = None
+            if evaluator is not None and (stop or u + 1 == total or (
+                    cfg.eval_every and (u + 1) % cfg.eval_every == 0)):
+                result = evaluator(_policy_params(state))
             run_log.log_update(metrics, iteration=iteration,
                                steps_per_iteration=cfg.teacher.steps_per_iteration,
-                               iterations=per_update, started=tu,
+                               iterations=per_update, started=tu, finished=finished,
                                shown=(("fail", "episode/failure_rate", ".2f"),
-                                      ("reward", "train/reward", ".2f")))
-            if run_log.save_or_stop(mgr, u, iteration, checkpoint_tree(state)):
+                                      ("reward", "train/reward", ".2f"),
+                                      ("success", "eval/success", ".2f")),
+                               extra=eval_row(result) if evaluator is not None else None)
+            if run_log.save_or_stop(mgr, u, iteration, checkpoint_tree(state), stop):
                 break
         mgr.wait_until_finished()
+    if evaluator is not None:  # the final result (also for a call that had nothing left to do)
+        if result is None:
+            result = evaluator(_policy_params(state))
+        iteration = int(state.iteration)
+        write_eval(run_dir, result, iteration, iteration * cfg.teacher.steps_per_iteration)
     return state
+
+
+def _policy_params(state: TrainState) -> tuple:
+    """What ``Teacher.policy`` reads besides the observation: (network params, actor normaliser)."""
+    return state.ppo.params, state.actor_norm

@@ -5,35 +5,55 @@ from __future__ import annotations
 import csv
 import json
 
+import numpy as np
+
 from ghost_jax.envs.config import TrackingConfig
+from ghost_jax.eval.mjx_eval import evaluate
 from ghost_jax.nets.actor_critic import NetworkConfig
 from ghost_jax.teacher import loop
 from ghost_jax.teacher.train import TeacherConfig
 
 
-def _cfg(total_steps: int, max_minutes: float | None) -> loop.RunConfig:
+def _cfg(total_steps: int, max_minutes: float | None, eval_every: int | None = None
+         ) -> loop.RunConfig:
     teacher = TeacherConfig(
         num_envs=4, rollout_steps=4, num_epochs=1, num_minibatches=2,
         iterations_per_update=1, num_bins=4,
         network=NetworkConfig(kind="mlp", actor_hidden=(32,), critic_hidden=(32,)),
     )
     return loop.RunConfig(teacher=teacher, env=TrackingConfig(future_steps=(1,)),
-                          total_steps=total_steps, checkpoint_every=1, max_minutes=max_minutes)
+                          total_steps=total_steps, checkpoint_every=1, max_minutes=max_minutes,
+                          eval_every=eval_every)
 
 
 def test_train_interrupt_resume(tmp_path):
     run = tmp_path / "run"
     # A zero-minute budget stops after the first update, as an interrupted run would.
-    first = loop.train(_cfg(total_steps=48, max_minutes=0.0), run)
+    first = loop.train(_cfg(total_steps=48, max_minutes=0.0, eval_every=3), run)
     assert int(first.iteration) == 1
+    assert json.loads((run / "eval.json").read_text())["iteration"] == 1  # evaluated at the stop
     saved = json.loads((run / "config.json").read_text())
     assert saved["teacher"]["num_envs"] == 4
     assert sorted(p.name for p in (run / "checkpoints").iterdir()) == ["1"]
 
-    resumed = loop.train(_cfg(total_steps=48, max_minutes=None), run, resume=True)
+    resumed = loop.train(_cfg(total_steps=48, max_minutes=None, eval_every=3), run,
+                         resume=True)
     assert int(resumed.iteration) == 3  # 48 steps / 16 per iteration, continued from 1
     rows = list(csv.DictReader((run / "metrics.csv").open()))
     assert [int(float(r["iteration"])) for r in rows] == [1, 2, 3]
+    # Evaluated at the first call's stop, then at update 3 (due and the last): success vs time.
+    evaluated = [np.isfinite(float(r["eval/success"])) for r in rows]
+    assert evaluated == [True, False, True]
+    final = json.loads((run / "eval.json").read_text())
+    assert final["iteration"] == 3 and final["env_steps"] == 48
+    np.testing.assert_allclose(float(rows[-1]["eval/e_mpkpe"]), final["overall"]["e_mpkpe"],
+                               rtol=1e-6)
+    # The loop's compiled evaluator scores the final parameters as a fresh evaluation does.
+    _, teacher, state, env = loop.load_run(run)
+    again = evaluate(env, lambda obs: teacher.policy(state.ppo.params, state.actor_norm, obs))
+    np.testing.assert_allclose(again["overall"]["e_mpjpe"], final["overall"]["e_mpjpe"],
+                               rtol=1e-5)
+    assert again["clips"].keys() == final["clips"].keys()
     assert {"1", "2", "3"} <= {p.name for p in (run / "checkpoints").iterdir()}
     # The restored network equals what the first run saved, not a fresh init.
     restored = loop.restore_latest(run / "checkpoints", resumed)
