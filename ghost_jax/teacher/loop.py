@@ -3,7 +3,8 @@
 A run directory holds ``config.json`` (everything needed to rebuild env and network),
 ``checkpoints/`` (orbax, the last ``keep`` saves), ``metrics.csv``, TensorBoard event files and,
 after evaluation, ``eval.json``. With ``eval_every`` set, the loop evaluates every clip in MJX
-(``mjx_eval.Evaluator``, compiled in a worker thread while training runs) every
+(``mjx_eval.Evaluator``, compiled in a worker thread after the first update, while training
+runs) every
 ``eval_every`` updates and after the last update of the call, logs ``eval/success`` etc. in
 the same rows as the training metrics (NaN in the other rows: success vs wall-clock) and writes
 the final result to ``eval.json``. ``--resume`` restores the newest checkpoint (network,
@@ -152,7 +153,6 @@ def train(cfg: RunConfig, run_dir: Path, resume: bool = False, log=print) -> Tra
     evaluator, result = None, None
     if cfg.eval_every is not None:
         evaluator = Evaluator(env, lambda p, obs: teacher.policy(p[0], p[1], obs))
-        evaluator.start_compile(_policy_params(state))
     options = ocp.CheckpointManagerOptions(max_to_keep=cfg.keep)
     with ocp.CheckpointManager(ckpt_dir, options=options) as mgr, RunLog(
             run_dir, "teacher", total, first, resume, checkpoint_every=cfg.checkpoint_every,
@@ -165,6 +165,8 @@ def train(cfg: RunConfig, run_dir: Path, resume: bool = False, log=print) -> Tra
                     f"parameters became non-finite at update {u}; newest checkpoint kept")
             state = new_state
             finished = time.time()
+            if evaluator is not None and u == first:  # off the critical path: the update's
+                evaluator.start_compile(_policy_params(state))  # compile is done, the GPU busy
             iteration = int(state.iteration)
             stop = run_log.out_of_time()
             result = None
