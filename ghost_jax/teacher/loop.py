@@ -128,7 +128,7 @@ def train(cfg: RunConfig, run_dir: Path, resume: bool = False, log=print) -> Tra
     if resume and config_path.exists():
         cfg = dataclasses.replace(run_config_from_dict(json.loads(config_path.read_text())),
                                   total_steps=cfg.total_steps, max_minutes=cfg.max_minutes,
-                                  devices=cfg.devices)
+                                  eval_every=cfg.eval_every, devices=cfg.devices)
     env = build_env(cfg)
     teacher = make_train(cfg.teacher, env)
     cfg = dataclasses.replace(cfg, teacher=teacher.cfg)

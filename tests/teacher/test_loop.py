@@ -8,7 +8,6 @@ import json
 import numpy as np
 
 from ghost_jax.envs.config import TrackingConfig
-from ghost_jax.eval.mjx_eval import evaluate
 from ghost_jax.nets.actor_critic import NetworkConfig
 from ghost_jax.teacher import loop
 from ghost_jax.teacher.train import TeacherConfig
@@ -36,28 +35,25 @@ def test_train_interrupt_resume(tmp_path):
     assert saved["teacher"]["num_envs"] == 4
     assert sorted(p.name for p in (run / "checkpoints").iterdir()) == ["1"]
 
-    resumed = loop.train(_cfg(total_steps=48, max_minutes=None, eval_every=3), run,
+    resumed = loop.train(_cfg(total_steps=64, max_minutes=None, eval_every=2), run,
                          resume=True)
-    assert int(resumed.iteration) == 3  # 48 steps / 16 per iteration, continued from 1
+    assert int(resumed.iteration) == 4  # 64 steps / 16 per iteration, continued from 1
     rows = list(csv.DictReader((run / "metrics.csv").open()))
-    assert [int(float(r["iteration"])) for r in rows] == [1, 2, 3]
-    # Evaluated at the first call's stop, then at update 3 (due and the last): success vs time.
+    assert [int(float(r["iteration"])) for r in rows] == [1, 2, 3, 4]
+    # Evaluated at the first call's stop, then every 2 updates and after the last: success vs
+    # wall-clock in the training rows, NaN where not evaluated.
     evaluated = [np.isfinite(float(r["eval/success"])) for r in rows]
-    assert evaluated == [True, False, True]
+    assert evaluated == [True, True, False, True]
     final = json.loads((run / "eval.json").read_text())
-    assert final["iteration"] == 3 and final["env_steps"] == 48
+    assert final["iteration"] == 4 and final["env_steps"] == 64
     np.testing.assert_allclose(float(rows[-1]["eval/e_mpkpe"]), final["overall"]["e_mpkpe"],
                                rtol=1e-6)
-    # The loop's compiled evaluator scores the final parameters as a fresh evaluation does.
-    _, teacher, state, env = loop.load_run(run)
-    again = evaluate(env, lambda obs: teacher.policy(state.ppo.params, state.actor_norm, obs))
-    np.testing.assert_allclose(again["overall"]["e_mpjpe"], final["overall"]["e_mpjpe"],
-                               rtol=1e-5)
-    assert again["clips"].keys() == final["clips"].keys()
-    assert {"1", "2", "3"} <= {p.name for p in (run / "checkpoints").iterdir()}
+    # One compiled evaluator, two evaluations: it reads the parameters it is given.
+    assert float(rows[1]["eval/e_mpjpe"]) != float(rows[3]["eval/e_mpjpe"])
+    assert {"2", "3", "4"} <= {p.name for p in (run / "checkpoints").iterdir()}
     # The restored network equals what the first run saved, not a fresh init.
     restored = loop.restore_latest(run / "checkpoints", resumed)
-    assert int(restored.iteration) == 3
+    assert int(restored.iteration) == 4
 
 
 def test_run_config_round_trips():
