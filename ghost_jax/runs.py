@@ -12,6 +12,7 @@ import csv
 import json
 import time
 from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -82,6 +83,23 @@ def expect_kind(run_dir: Path, kind: str) -> dict:
     if found != kind:
         raise ValueError(f"{run_dir}: a {found} run, expected a {kind} run")
     return config
+
+
+def compile_in_background(jitted: Any, *args: Any) -> Future:
+    """Lower and compile ``jitted`` for the shapes and dtypes of ``args`` in a worker thread.
+
+    Returns a future of the compiled function (call it with arrays of exactly those avals).
+    XLA compiles release the GIL, so two programs compile at once while the caller goes on
+    (compiles a second program, or trains).
+    """
+    specs = jax.tree.map(
+        lambda x: jax.ShapeDtypeStruct(np.shape(x), x.dtype, weak_type=getattr(x, "weak_type",
+                                                                               False))
+        if hasattr(x, "dtype") else x, args)
+    pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="compile")
+    future = pool.submit(lambda: jitted.lower(*specs).compile())
+    pool.shutdown(wait=False)
+    return future
 
 
 def write_eval(run_dir: Path, result: dict, iteration: int, env_steps: int, **extra: Any

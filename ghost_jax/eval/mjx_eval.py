@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import Future
 from typing import Any
 
 import jax
@@ -142,10 +142,9 @@ class Evaluator:
 
     def start_compile(self, params: Any) -> None:
         """Compile for ``params``' shapes and dtypes in a background thread."""
-        spec = jax.tree.map(lambda x: jax.ShapeDtypeStruct(np.shape(x), x.dtype), params)
-        pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="eval-compile")
-        self._compiled = pool.submit(lambda: self._jit.lower(self.env, spec).compile())
-        pool.shutdown(wait=False)
+        from ghost_jax.runs import compile_in_background
+
+        self._compiled = compile_in_background(self._jit, self.env, jax.device_get(params))
 
     def __call__(self, params: Any) -> dict:
         params = jax.device_get(params)

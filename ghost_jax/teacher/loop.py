@@ -29,7 +29,13 @@ from ghost_jax.eval.mjx_eval import Evaluator, eval_row
 from ghost_jax.motion.library import DEFAULT_FPS, build_library, load_clips
 from ghost_jax.nets.actor_critic import config_from_dict, config_to_dict
 from ghost_jax.robots import load_robot
-from ghost_jax.runs import NonFiniteParams, RunLog, restore_newest, write_eval
+from ghost_jax.runs import (
+    NonFiniteParams,
+    RunLog,
+    compile_in_background,
+    restore_newest,
+    write_eval,
+)
 from ghost_jax.teacher.train import (
     Teacher,
     TeacherConfig,
@@ -135,7 +141,12 @@ def train(cfg: RunConfig, run_dir: Path, resume: bool = False, log=print) -> Tra
     config_path.write_text(json.dumps(run_config_to_dict(cfg), indent=1))
     hyper = TeacherHyper()
     t0 = time.time()
-    state = jax.jit(teacher.init)(jax.random.PRNGKey(cfg.seed), hyper, env)
+    key = jax.random.PRNGKey(cfg.seed)
+    update = jax.jit(teacher.update, donate_argnums=(0,))
+    # The update (the big program) compiles in a worker thread while init compiles here.
+    compiling = (compile_in_background(update, jax.eval_shape(teacher.init, key, hyper, env),
+                                       hyper, env) if cfg.devices == 1 else None)
+    state = jax.jit(teacher.init)(key, hyper, env)
     ckpt_dir = (run_dir / "checkpoints").resolve()
     if resume:
         restored = restore_latest(ckpt_dir, state)
@@ -146,7 +157,8 @@ def train(cfg: RunConfig, run_dir: Path, resume: bool = False, log=print) -> Tra
         from ghost_jax.teacher.parallel import make_mesh, shard_train_state
 
         state = shard_train_state(state, make_mesh(cfg.devices))
-    update = jax.jit(teacher.update, donate_argnums=(0,))
+    if compiling is not None:
+        update = compiling.result()
     per_update = cfg.teacher.iterations_per_update
     first = int(state.iteration) // per_update
     total = cfg.num_updates()
