@@ -3,11 +3,11 @@
 A run directory holds ``config.json`` (everything needed to rebuild env and network),
 ``checkpoints/`` (orbax, the last ``keep`` saves), ``metrics.csv``, TensorBoard event files and,
 after evaluation, ``eval.json``. With ``eval_every`` set, the loop evaluates every clip in MJX
-(``mjx_eval.Evaluator``, compiled in a worker thread after the first update, while training
-runs) every
-``eval_every`` updates and after the last update of the call, logs ``eval/success`` etc. in
-the same rows as the training metrics (NaN in the other rows: success vs wall-clock) and writes
-the final result to ``eval.json``. ``--resume`` restores the newest checkpoint (network,
+every ``eval_every`` updates and after the last update of the call (``mjx_eval.Evaluator``,
+compiled in a worker thread after the first update, while training runs), logs
+``eval/success`` etc. in the same rows as the training metrics (NaN in the other rows: success
+vs wall-clock) and writes the final result to ``eval.json``. The update itself compiles in a
+worker thread while ``init`` compiles. ``--resume`` restores the newest checkpoint (network,
 optimiser, normalisers, sampler, iteration, key) and continues; environments restart from
 fresh resets. Parameters that turn non-finite stop the run without saving them, so the newest
 checkpoint stays the last good one.
