@@ -30,6 +30,7 @@ from ghost_jax.runs import (
     Log,
     NonFiniteParams,
     RunLog,
+    compile_in_background,
     expect_kind,
     params_finite,
     read_run_config,
@@ -221,14 +222,19 @@ def train_student(
     config_path.write_text(json.dumps(config_to_dict(cfg), indent=1))
     dagger = make_dagger(cfg.student, env, teacher_policy)
     t0 = time.time()
-    state = jax.jit(dagger.init)(jax.random.PRNGKey(cfg.seed), env, latents)
+    key = jax.random.PRNGKey(cfg.seed)
+    update = jax.jit(dagger.update, donate_argnums=(0,))
+    # The update (the big program) compiles in a worker thread while init compiles here.
+    compiling = compile_in_background(update, jax.eval_shape(dagger.init, key, env, latents),
+                                      env, latents, teacher_params)
+    state = jax.jit(dagger.init)(key, env, latents)
     ckpt_dir = (run_dir / "checkpoints").resolve()
     if resume:
         restored = restore_latest(ckpt_dir, state)
         if restored is not None:
             state = state.replace(**restored)
             log(f"resumed from iteration {int(state.iteration)}")
-    update = jax.jit(dagger.update, donate_argnums=(0,))
+    update = compiling.result()
     per_update = cfg.student.iterations_per_update
     first, total = int(state.iteration) // per_update, cfg.num_updates()
     options = ocp.CheckpointManagerOptions(max_to_keep=cfg.keep)
