@@ -41,7 +41,7 @@ cp "$RUN/sim2sim/sim2sim.png" "$OUT/" 2>/dev/null
 latest=$(ls -d "$RUN"/checkpoints/[0-9]* 2>/dev/null | sort -V | tail -1)
 tar czf "$OUT/$ARCHIVE" "$RUN/config.json" "$RUN/metrics.csv" "$RUN/eval.json" "$latest"
 python3 - "$RUN" "$OUT" "$NAME" "$S2S" "${cmd[*]}" <<'PY'
-import csv, datetime, json, os, subprocess, sys
+import csv, datetime, json, os, sys
 run, out, name, s2s_name, command = sys.argv[1:]
 import jax
 rows = list(csv.DictReader(open(f"{run}/metrics.csv")))

@@ -98,11 +98,11 @@ def summarize(records: dict, clip_names: tuple[str, ...],
             "e_mpkpe_local": float(rec["error/mpkpe_local"][alive, c].mean()),
             "e_vel": float(rec["error/vel"][alive, c].mean()),
         }
-    result = {"overall": _mean(list(per_clip.values())), "clips": per_clip}
+    rows = list(per_clip.values())
+    result = {"overall": _mean(rows), "clips": per_clip}
     if categories is not None:
         if len(categories) != len(clip_names):
             raise ValueError(f"{len(categories)} categories for {len(clip_names)} clips")
-        rows = list(per_clip.values())
         result["per_category"] = {
             cat: {**_mean([r for r, c in zip(rows, categories, strict=True) if c == cat]),
                   "clips": categories.count(cat)}

@@ -35,8 +35,9 @@ def result_lines(result: dict, label: str = "overall", where: str = "") -> list[
                      + (f", {cause.split('/')[-1]})" if cause else ")"))
     categories = result.get("per_category") or {}
     if len(categories) > 1:
-        lines += [f"{cat + ' (' + str(r['clips']) + ' clips)':32s} {_metrics_text(r)}"
-                  for cat, r in categories.items()]
+        for cat, r in categories.items():
+            head = f"{cat} ({r['clips']} clips)"
+            lines.append(f"{head:32s} {_metrics_text(r)}")
     lines.append(f"{label}: {_metrics_text(result['overall'])}" + (f"  ({where})" if where else ""))
     return lines
 
