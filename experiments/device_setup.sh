@@ -8,5 +8,7 @@ if [ -z "${LOCAL:-}" ]; then
   python3 -c "import mujoco, mujoco.mjx" || { echo "wheels did not install"; exit 1; }
   # XLA's persistent cache in the checkout (git-ignored): a later call on the same warm machine
   # (or on one that got the folder back through carry) skips the compiles of the first.
-  export JAX_COMPILATION_CACHE_DIR="$PWD/.jax_cache"
+  # NO_COMPILE_CACHE=1 (the benchmarks): compile times are the compiler's, with no cache hits
+  # and no serialisation of each executable into the cache (seconds for a big program).
+  [ -n "${NO_COMPILE_CACHE:-}" ] || export JAX_COMPILATION_CACHE_DIR="$PWD/.jax_cache"
 fi

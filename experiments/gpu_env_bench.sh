@@ -17,7 +17,7 @@
 # BENCH_NUM_ENVS (default "1024 4096 8192"): the sizes, the first one compiled alone.
 set -uo pipefail
 
-source experiments/device_setup.sh
+NO_COMPILE_CACHE=1 source experiments/device_setup.sh  # timed compiles: no XLA cache
 export XLA_PYTHON_CLIENT_MEM_FRACTION="${XLA_PYTHON_CLIENT_MEM_FRACTION:-0.90}"
 
 OUT="${OUT:-$PWD/experiments/results}"

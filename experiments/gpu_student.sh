@@ -1,41 +1,61 @@
 #!/usr/bin/env bash
-# One scripted GPU call: distil a teacher run into the diffusion and the MLP student (DAgger),
-# evaluate both in MJX (with the latent-noise sweep σ = 0 … 0.5) and in CPU MuJoCo, and write
+# One scripted GPU call: distil a teacher run into the diffusion and/or the MLP student (DAgger),
+# evaluate them in MJX (with the latent-noise sweep σ = 0 … 0.5) and in CPU MuJoCo, and write
 # student_distill.json (+ noise_sweep.png) into $OUT.
 #
 # Needs the teacher run that experiments/gpu_teacher.sh returns (teacher_run.tgz) and its clip,
 # both in .data/ (git-ignored, never committed); carry [".whl", ".data"]:
-#   GHOST_JAX_COMMIT=<sha> MINUTES=3 bash experiments/gpu_student.sh
-# MINUTES is each student's wall-clock budget (compile included); LOCAL=1 runs it here (CPU)
-# as a smoke test of the script, with NUM_ENVS small.
+#   GHOST_JAX_COMMIT=<sha> MINUTES=3 STUDENTS="diffusion mlp" bash experiments/gpu_student.sh
+# MINUTES is each student's wall-clock budget in this call (compile included); STUDENTS the
+# students it trains (the record reports every student run present). Runs continue across
+# calls: what a warm machine still holds, else the student_runs.tgz an earlier call returned
+# (put it in .data/); this call returns the latent and student runs (config, metrics, newest
+# checkpoint) as $OUT/student_runs.tgz. LOCAL=1 runs it here (CPU) as a smoke test, with
+# NUM_ENVS small.
 set -uo pipefail
 source experiments/device_setup.sh  # LOCAL=1: a smoke run here (CPU, installed venv)
 OUT="${OUT:-$PWD/experiments/results}"
 CLIP="${CLIP:-.data/J_ShortDance16_JazzWalk.csv.gz}"
 MINUTES="${MINUTES:-3}"
 NUM_ENVS="${NUM_ENVS:-4096}"
+read -r -a STUDENTS <<< "${STUDENTS:-diffusion mlp}"
 nvidia-smi -L 2>/dev/null
 TEACHER=runs/teacher_single_clip
 # The teacher left on this warm machine by gpu_teacher.sh, else the archive it returned.
 [ -d "$TEACHER/checkpoints" ] || tar xzf .data/teacher_run.tgz \
   || { echo "no teacher run (run gpu_teacher.sh first)"; exit 1; }
+# Latent and student runs of an earlier call, where this machine does not hold them.
+[ -d runs/latent ] || [ ! -f .data/student_runs.tgz ] || tar xzf .data/student_runs.tgz
 gj() { python3 -m ghost_jax.cli.main "$@" 2>&1 | grep -v "Failed to import"; }
 
-gj train latent --out runs/latent --motions "$CLIP" --fps 60 --steps "${LATENT_STEPS:-3000}" | tail -2
-for kind in diffusion mlp; do
-  gj train student --teacher "$TEACHER" --latent runs/latent --out "runs/student_$kind" \
+[ -f runs/latent/config.json ] \
+  || gj train latent --out runs/latent --motions "$CLIP" --fps 60 --steps "${LATENT_STEPS:-3000}" \
+  | tail -2
+for kind in "${STUDENTS[@]}"; do
+  run="runs/student_$kind" resume=()
+  [ -d "$run/checkpoints" ] && resume=(--resume)
+  gj train student --teacher "$TEACHER" --latent runs/latent --out "$run" \
     --kind "$kind" --num-envs "$NUM_ENVS" --steps 2000000000 --minutes "$MINUTES" \
-    --iterations-per-update "${ITERS_PER_UPDATE:-10}" --checkpoint-every 10 --noise-sweep | tail -12
+    --iterations-per-update "${ITERS_PER_UPDATE:-10}" --checkpoint-every 10 --noise-sweep \
+    "${resume[@]}" | tail -12
 done
-# Sim-to-sim: the teacher and both students exported and played in CPU MuJoCo on the clip.
-gj export "$TEACHER" runs/teacher.npz | tail -1
-for who in teacher student_diffusion student_mlp; do
+# Sim-to-sim: the teacher and the students exported and played in CPU MuJoCo on the clip.
+[ -f runs/teacher_mujoco.json ] || gj export "$TEACHER" runs/teacher.npz | tail -1
+for who in teacher "${STUDENTS[@]/#/student_}"; do
+  [ "$who" = teacher ] && [ -f runs/teacher_mujoco.json ] && continue
   [ "$who" = teacher ] || gj export "runs/$who" "runs/$who.npz" | tail -1
   python3 -m ghost_jax.cli.main eval "runs/$who.npz" --sim mujoco --motions "$CLIP" --json \
     > "runs/${who}_mujoco.json" 2> "runs/${who}_mujoco.err" || tail -2 "runs/${who}_mujoco.err"
 done
+# The runs come back as one file (newest checkpoint of each student), to continue from.
+keep=(runs/latent runs/*_mujoco.json)
+for run in runs/student_*/; do
+  run="${run%/}" latest=$(ls -d "$run"/checkpoints/[0-9]* 2>/dev/null | sort -V | tail -1)
+  keep+=("$run"/*.json "$run"/metrics.csv ${latest:+"$latest"})
+done
+tar czf "$OUT/student_runs.tgz" --exclude='*/tb' "${keep[@]}" 2>/dev/null
 python3 - "$OUT" <<'PY'
-import datetime, json, os, sys
+import csv, datetime, json, os, sys
 from pathlib import Path
 out = Path(sys.argv[1])
 pick = lambda o: {k: o[k] for k in ("success", "e_mpjpe", "e_mpkpe", "e_mpkpe_local")}
@@ -52,16 +72,24 @@ def sim(who, mjx_eval):
 import jax
 rec = {"device": jax.devices()[0].device_kind, "date": datetime.date.today().isoformat(),
        "commit": os.environ.get("GHOST_JAX_COMMIT", "unknown"),
-       "command": f"MINUTES={os.environ.get('MINUTES', '3')} bash experiments/gpu_student.sh",
+       "command": (f"MINUTES={os.environ.get('MINUTES', '3')} "
+                   f"STUDENTS='{os.environ.get('STUDENTS', 'diffusion mlp')}' "
+                   "bash experiments/gpu_student.sh"),
        "teacher": sim("teacher", load("runs/teacher_single_clip/eval.json"))}
 sweeps = []
 for kind in ("diffusion", "mlp"):
     run = Path(f"runs/student_{kind}")
+    if not run.is_dir():
+        rec[kind] = None  # not trained yet
+        continue
     cfg, ev, sweep = (load(run / n) for n in ("config.json", "eval.json", "noise_sweep.json"))
-    rows = (run / "metrics.csv").read_text().splitlines() if (run / "metrics.csv").exists() else []
+    metrics = run / "metrics.csv"
+    rows = list(csv.DictReader(metrics.open())) if metrics.exists() else []
+    last = rows[-1] if rows else {}
+    minutes = float(last.get("run_wall_s") or last.get("wall_s") or 0) / 60
     rec[kind] = {**sim(f"student_{kind}", ev), "config": cfg and cfg["student"],
                  "iterations": ev and ev.get("iteration"), "env_steps": ev and ev.get("env_steps"),
-                 "metrics_rows": max(len(rows) - 1, 0)}
+                 "train_minutes": minutes, "metrics_rows": len(rows)}
     if sweep:
         sweeps += [{"student": kind, "sigma": r["sigma"], **pick(r["overall"])}
                    for r in sweep["results"]]
@@ -76,12 +104,15 @@ if sweeps:
     for ax, key, label in zip(axes, ("success", "e_mpkpe"), ("MJX success", "MJX E_mpkpe (m)")):
         for kind in ("diffusion", "mlp"):
             pts = [(r["sigma"], r[key]) for r in sweeps if r["student"] == kind]
-            ax.plot(*zip(*pts), marker="o", label=f"{kind} student")
+            if pts:
+                ax.plot(*zip(*pts), marker="o", label=f"{kind} student")
         ax.set(xlabel="latent noise σ", ylabel=label)
     axes[0].set(ylim=(-0.02, 1.02), title="student robustness to latent noise")
     axes[0].legend()
     fig.tight_layout()
     fig.savefig(out / "noise_sweep.png", dpi=120)
 PY
-cp runs/student_diffusion/metrics.csv "$OUT/student_diffusion_metrics.csv" 2>/dev/null
-cp runs/student_mlp/metrics.csv "$OUT/student_mlp_metrics.csv" 2>/dev/null
+for run in runs/student_*/; do
+  [ -f "$run/metrics.csv" ] && cp "$run/metrics.csv" "$OUT/$(basename "$run")_metrics.csv"
+done
+[ -f "$OUT/student_distill.json" ]  # the call's status: the record was written

@@ -57,14 +57,18 @@ rec = {
     "device": jax.devices()[0].device_kind, "date": datetime.date.today().isoformat(),
     "commit": os.environ.get("GHOST_JAX_COMMIT", "unknown"), "command": command,
     "network": cfg["teacher"]["network"]["kind"], "motions": cfg["motions"],
-    "train_minutes": float(rows[-1]["wall_s"]) / 60, "env_steps": int(rows[-1]["env_steps"]),
+    # run_wall_s spans the run's calls (resumes); wall_s is this call's (older files lack run_wall_s)
+    "train_minutes": float(rows[-1].get("run_wall_s") or rows[-1]["wall_s"]) / 60,
+    "call_minutes": float(rows[-1]["wall_s"]) / 60, "env_steps": int(rows[-1]["env_steps"]),
     "steps_per_s_last": float(rows[-1]["steps_per_s"]),
     "success": ev["overall"]["success"], "e_mpjpe": ev["overall"]["e_mpjpe"],
     "e_mpkpe": ev["overall"]["e_mpkpe"], "per_category": ev.get("per_category"),
     "clips": ev["clips"],
-    "curve": [{k: num(r.get(k)) for k in ("wall_s", "env_steps", "episode/failure_rate",
-                                           "train/reward", "env/error/mpkpe", "eval/success",
-                                           "eval/e_mpjpe", "eval/e_mpkpe")} for r in rows],
+    "curve": [{k: num(r.get(k)) for k in ("wall_s", "run_wall_s", "env_steps",
+                                           "episode/failure_rate", "train/reward",
+                                           "env/error/mpkpe", "eval/success", "eval/e_mpjpe",
+                                           "eval/e_mpkpe", "eval/completion")}
+              for r in rows],
 }
 json.dump(rec, open(f"{out}/{name}.json", "w"), indent=1)
 try:

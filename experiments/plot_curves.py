@@ -1,6 +1,6 @@
-"""Plot teacher learning curves vs wall-clock from result JSONs: MJX evaluation success (the
-``eval/success`` points of runs that evaluated during training), training episodes not failing,
-and E_mpkpe.
+"""Plot teacher learning curves vs wall-clock from result JSONs: MJX evaluation success and
+completion (the ``eval/*`` points of runs that evaluated during training), training episodes
+not failing, and E_mpkpe. The x axis is the run's wall-clock over all its calls.
 
 Usage: python -m experiments.plot_curves experiments/results/teacher_*.json --out PNG
 Each JSON is a record written by a GPU teacher run (its "curve" list of per-update rows).
@@ -27,16 +27,23 @@ def main(argv: list[str] | None = None) -> int:
     for path in args.records:
         rec = json.loads(path.read_text())
         curve = rec["curve"]
-        minutes = [r["wall_s"] / 60 for r in curve]
+        # the run's wall-clock over all its calls (run_wall_s; older records: wall_s)
+        minutes = [(r.get("run_wall_s") or r["wall_s"]) / 60 for r in curve]
         label = f"{rec['network']} {path.stem} ({rec['device']})"
-        evals = [(r["wall_s"] / 60, r["eval/success"]) for r in curve
+        evals = [(m, r["eval/success"]) for m, r in zip(minutes, curve, strict=True)
                  if r.get("eval/success") is not None]
         if evals:
-            ax_succ.plot(*zip(*evals, strict=True), marker="o", label=label)
+            ax_succ.plot(*zip(*evals, strict=True), marker="o", label=f"success, {label}")
+        done = [(m, r["eval/completion"]) for m, r in zip(minutes, curve, strict=True)
+                if r.get("eval/completion") is not None]
+        if done:  # the played fraction of the clips: graded where success is still 0
+            ax_succ.plot(*zip(*done, strict=True), marker=".", linestyle="--",
+                         label=f"completion, {label}")
         ax_fail.plot(minutes, [1 - r["episode/failure_rate"] for r in curve], label=label)
         ax_err.plot(minutes, [r["env/error/mpkpe"] for r in curve], label=label)
-    ax_succ.set(xlabel="wall-clock (min, compile included)", ylabel="success (MJX, all clips)",
-                ylim=(-0.02, 1.02), title="evaluation success")
+    ax_succ.set(xlabel="wall-clock (min, compile included)",
+                ylabel="success / completion (MJX, all clips)", ylim=(-0.02, 1.02),
+                title="evaluation success")
     ax_fail.set(xlabel="wall-clock (min, compile included)", ylabel="1 - episode failure rate",
                 ylim=(0, 1.02), title="training episodes not failing")
     ax_err.set(xlabel="wall-clock (min, compile included)", ylabel="E_mpkpe (m)",

@@ -112,6 +112,17 @@ def write_eval(run_dir: Path, result: dict, iteration: int, env_steps: int, **ex
     return result
 
 
+def _last_run_wall(csv_path: Path) -> float:
+    """The run's wall-clock seconds at the last row of ``metrics.csv`` (``run_wall_s``, or
+    ``wall_s`` in a file written before that column existed); 0 for a file with no rows."""
+    with csv_path.open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        return 0.0
+    last = rows[-1]
+    return float(last.get("run_wall_s") or last.get("wall_s") or 0.0)
+
+
 class RunLog:
     """``metrics.csv`` + TensorBoard scalars + a rich progress bar + the checkpoint schedule
     and wall-clock budget of a training call, as a context manager.
@@ -120,7 +131,8 @@ class RunLog:
       run_dir: the run directory (``metrics.csv`` and ``tb/`` go there).
       name: the progress bar's label.
       total, first: updates in the whole run and the one this call starts from.
-      resume: append to an existing ``metrics.csv`` (else start a new one).
+      resume: append to an existing ``metrics.csv`` (else start a new one); its last row's
+        ``run_wall_s`` (the wall-clock of the earlier calls) starts this call's ``run_wall_s``.
       checkpoint_every: updates between checkpoints.
       max_minutes: wall-clock budget of this call, counted from ``t0`` (None: none).
       t0: ``time.time()`` at the start of the call (compiles count against the budget).
@@ -135,6 +147,7 @@ class RunLog:
         self.csv_path = Path(run_dir) / "metrics.csv"
         self._writer = SummaryWriter(str(Path(run_dir) / "tb"))
         self._new_csv = not (resume and self.csv_path.exists())
+        self.wall_before = 0.0 if self._new_csv else _last_run_wall(self.csv_path)
         self._fields: list[str] | None = None
         self._bar = Progress(
             TextColumn(f"[bold]{name}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
@@ -179,9 +192,11 @@ class RunLog:
         """Write one compiled update's row and return it.
 
         ``metrics`` holds (iterations,) arrays (other shapes, e.g. per-clip, are left out) and
-        is averaged; the row adds iteration, env_steps, wall_s and steps_per_s (this update's
-        ``iterations * steps_per_iteration`` over ``finished - started``, ``finished``
-        defaulting to now) and the ``extra`` scalars. ``shown``: (label, key, format) triples
+        is averaged; the row adds iteration, env_steps, wall_s (this call's seconds, what the
+        budget counts), run_wall_s (the run's seconds over all its calls: the x axis of a
+        learning curve that spans resumes), steps_per_s (this update's ``iterations *
+        steps_per_iteration`` over ``finished - started``, ``finished`` defaulting to now) and
+        the ``extra`` scalars. ``shown``: (label, key, format) triples
         for the progress bar after steps/s (NaN values are left off).
         """
         row = {k: float(np.mean(np.asarray(v))) for k, v in metrics.items()
@@ -189,7 +204,7 @@ class RunLog:
         now = time.time()
         finished = now if finished is None else finished
         row.update(iteration=iteration, env_steps=iteration * steps_per_iteration,
-                   wall_s=now - self.t0,
+                   wall_s=now - self.t0, run_wall_s=self.wall_before + now - self.t0,
                    steps_per_s=iterations * steps_per_iteration / (finished - started))
         row.update(extra or {})
         info = "  ".join([f"{row['steps_per_s']:,.0f} steps/s",

@@ -113,9 +113,13 @@ def run_export(cmd: Export) -> int:
     from ghost_jax.export import StudentFile
 
     pf = export_run(cmd.run_dir, cmd.out)
-    what = (f"{pf.arch.kind} student ({pf.arch.width}x{pf.arch.depth}), latent {pf.latent_dim}, "
-            f"proprio {pf.proprio_size}" if isinstance(pf, StudentFile)
-            else f"{pf.network['kind']} actor, obs {pf.obs_size}")
+    if isinstance(pf, StudentFile):  # width x depth describe the denoiser only
+        size = (f" ({pf.arch.width}x{pf.arch.depth}, {pf.arch.ddim_steps}-step DDIM)"
+                if pf.arch.kind == "diffusion" else "")
+        what = (f"{pf.arch.kind} student{size}, latent {pf.latent_dim}, "
+                f"proprio {pf.proprio_size}")
+    else:
+        what = f"{pf.network['kind']} actor, obs {pf.obs_size}"
     print(f"wrote {pf.path}: {what}, {pf.action_size} joints, iteration "
           f"{pf.source.get('iteration')}")
     return 0

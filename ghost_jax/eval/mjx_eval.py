@@ -66,21 +66,28 @@ def eval_steps(env: TrackingEnv) -> int:
 
 
 METRIC_KEYS = ("success", "e_mpjpe", "e_mpkpe", "e_mpkpe_local", "e_vel")
+EVAL_KEYS = (*METRIC_KEYS, "completion")  # completion: where the clips' lengths are known
 
 
 def summarize(records: dict, clip_names: tuple[str, ...],
-              categories: tuple[str, ...] | None = None) -> dict:
+              categories: tuple[str, ...] | None = None,
+              clip_steps: tuple[int, ...] | None = None) -> dict:
     """Per-clip, per-category and overall success, E_mpjpe (rad), E_mpkpe (m, global and
-    local), E_vel.
+    local), E_vel and, with ``clip_steps``, completion (the fraction of the clip played before
+    the episode ended: a graded signal where success is still 0).
 
     Args:
       records: name -> (T, C) per-step arrays (``error/*``, ``termination``, ``truncation``,
         ``done``) of C clips played from their first frame.
       clip_names: (C,) names; categories: (C,) labels (``MotionLibrary.clip_categories``).
+      clip_steps: (C,) control steps of each clip (``MotionLibrary.clip_control_steps``).
 
     Returns ``{"overall": {...}, "clips": {name: {...}}}`` and, with ``categories``,
     ``"per_category": {label: {...metric means, "clips": n}}``; every mean is over clips.
     """
+    for what, labels in (("categories", categories), ("clip_steps", clip_steps)):
+        if labels is not None and len(labels) != len(clip_names):
+            raise ValueError(f"{len(labels)} {what} for {len(clip_names)} clips")
     rec = {k: np.asarray(v) for k, v in records.items()}
     done = rec["done"] > 0
     num_steps = done.shape[0]
@@ -98,11 +105,11 @@ def summarize(records: dict, clip_names: tuple[str, ...],
             "e_mpkpe_local": float(rec["error/mpkpe_local"][alive, c].mean()),
             "e_vel": float(rec["error/vel"][alive, c].mean()),
         }
+        if clip_steps is not None:
+            per_clip[name]["completion"] = min((first_done[c] + 1) / clip_steps[c], 1.0)
     rows = list(per_clip.values())
     result = {"overall": _mean(rows), "clips": per_clip}
     if categories is not None:
-        if len(categories) != len(clip_names):
-            raise ValueError(f"{len(categories)} categories for {len(clip_names)} clips")
         result["per_category"] = {
             cat: {**_mean([r for r, c in zip(rows, categories, strict=True) if c == cat]),
                   "clips": categories.count(cat)}
@@ -111,8 +118,15 @@ def summarize(records: dict, clip_names: tuple[str, ...],
     return result
 
 
+def summarize_env(records: dict, env: TrackingEnv) -> dict:
+    """``summarize`` with the names, categories and control steps of ``env``'s clips."""
+    lib = env.lib
+    return summarize(records, lib.clip_names, lib.clip_categories,
+                     lib.clip_control_steps(env.cfg.control_dt))
+
+
 def _mean(rows: list[dict]) -> dict[str, float]:
-    return {k: float(np.mean([r[k] for r in rows])) for k in METRIC_KEYS}
+    return {k: float(np.mean([r[k] for r in rows])) for k in EVAL_KEYS if k in rows[0]}
 
 
 ParamPolicy = Callable[[Any, jax.Array], jax.Array]  # (params, raw actor obs (C, A_obs)) -> (C, A)
@@ -149,8 +163,7 @@ class Evaluator:
     def __call__(self, params: Any) -> dict:
         params = jax.device_get(params)
         run = self._jit if self._compiled is None else self._compiled.result()
-        lib = self.env.lib
-        return summarize(run(self.env, params), lib.clip_names, lib.clip_categories)
+        return summarize_env(run(self.env, params), self.env)
 
 
 def evaluate(env: TrackingEnv, policy: Policy, key: jax.Array | None = None) -> dict:
@@ -165,4 +178,4 @@ def eval_row(result: dict | None) -> dict[str, float]:
     """``eval/<metric>`` scalars of a result's ``overall`` for metrics.csv / TensorBoard; NaN
     for every metric without a result (an update that was not evaluated)."""
     overall = result["overall"] if result is not None else {}
-    return {f"eval/{k}": float(overall.get(k, np.nan)) for k in METRIC_KEYS}
+    return {f"eval/{k}": float(overall.get(k, np.nan)) for k in EVAL_KEYS}

@@ -328,7 +328,8 @@ def evaluate_mujoco(policy_file: PolicyFile | str | os.PathLike,
             fill = x[-1] if k in STEP_METRICS or k == "done" else 0.0
             cols.append(np.concatenate([x, np.full(num_steps - len(x), fill, np.float32)]))
         records[k] = np.stack(cols, axis=1)  # (T, C)
-    result = summarize(records, lib.clip_names, lib.clip_categories)
+    result = summarize(records, lib.clip_names, lib.clip_categories,
+                       lib.clip_control_steps(pf.control_dt))
     result.update(
         sim="mujoco", policy=str(pf.path) if pf.path else None, kind=policy_kind(pf),
         perturb=perturb.to_dict(),

@@ -19,7 +19,8 @@ from ghost_jax.eval.metrics import FAIL_MPKPE
 
 def _metrics_text(r: dict) -> str:
     return (f"success {r['success']:.3f}  E_mpjpe {r['e_mpjpe']:.3f} rad  "
-            f"E_mpkpe {r['e_mpkpe']:.3f} m")
+            f"E_mpkpe {r['e_mpkpe']:.3f} m"
+            + (f"  completion {r['completion']:.3f}" if "completion" in r else ""))
 
 
 def result_lines(result: dict, label: str = "overall", where: str = "") -> list[str]:

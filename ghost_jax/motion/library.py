@@ -91,6 +91,12 @@ class MotionLibrary:
         return tuple("builtin" if src == "builtin" else Path(src).parent.name or "."
                      for src in self.clip_sources)
 
+    def clip_control_steps(self, control_dt: float) -> tuple[int, ...]:
+        """(C,) control steps that play each clip from its first frame to its end (the env's
+        clip-over rule: ``k * control_dt >= duration``, to a microsecond)."""
+        durations = (np.asarray(self.clip_length, np.float64) - 1) / self.fps
+        return tuple(int(k) for k in np.maximum(np.ceil((durations - 1e-6) / control_dt), 1))
+
     def clip_frames(self, clip: int) -> MotionFrame:
         """All frames of one clip (host-side indexing, for evaluation and export)."""
         start, length = int(self.clip_start[clip]), int(self.clip_length[clip])

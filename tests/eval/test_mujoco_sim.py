@@ -23,7 +23,7 @@ from ghost_jax.motion.library import build_library, load_clips
 from ghost_jax.nets import NetworkConfig, make_actor_critic
 from ghost_jax.robots import load_robot
 
-SUMMARY_KEYS = {"success", "steps", "e_mpjpe", "e_mpkpe", "e_mpkpe_local", "e_vel"}
+SUMMARY_KEYS = {"success", "steps", "e_mpjpe", "e_mpkpe", "e_mpkpe_local", "e_vel", "completion"}
 
 
 def _policy(env_cfg: TrackingConfig, seed: int = 0, scale: float = 0.05):
@@ -130,6 +130,8 @@ def test_evaluate_format_and_perturbations(spec, stand_lib):
     if clip["success"] == 0.0:
         assert series["cause"] is not None or max(series["mpkpe"]) > 0.5
     assert clip["steps"] <= 151
+    (clip_steps,) = stand_lib.clip_control_steps(0.02)
+    assert clip["completion"] == pytest.approx(clip["steps"] / clip_steps)
     perturb = Perturbation(push_interval=0.2, friction_scale=0.5, mass_scale=1.1, obs_noise=1.0,
                            action_latency=1, seed=3)
     pushed = evaluate_mujoco(pf, stand_lib, perturb, max_steps=30)
@@ -140,6 +142,16 @@ def test_evaluate_format_and_perturbations(spec, stand_lib):
     assert pushed["series"]["stand"]["mpkpe"][:30] != series["mpkpe"][:30]
     again = evaluate_mujoco(pf, stand_lib, perturb, max_steps=30)  # seeded: reproducible
     assert again["series"] == pushed["series"]
+
+
+def test_clip_end_is_at_the_library_control_steps(stand_lib):
+    """A clip played to its end truncates at ``clip_control_steps`` (what completion counts)."""
+    runner = MujocoRunner(_policy(TrackingConfig()), stand_lib)
+    (clip_steps,) = stand_lib.clip_control_steps(0.02)
+    for steps_before, truncated in ((clip_steps - 2, False), (clip_steps - 1, True)):
+        runner.reset(0, steps_before * 0.02)  # on the reference, one step before that one
+        result = runner.apply(np.zeros(29))
+        assert not result.terminated and result.truncated == truncated
 
 
 def test_action_latency_delays_the_action(stand_lib):

@@ -44,9 +44,28 @@ def test_summarize_per_clip_and_category():
 
 
 def test_summarize_without_categories_and_bad_count():
-    assert "per_category" not in summarize(_records(), ("a", "b", "c"))
+    out = summarize(_records(), ("a", "b", "c"))
+    assert "per_category" not in out and "completion" not in out["overall"]
     with pytest.raises(ValueError, match="2 categories for 3 clips"):
         summarize(_records(), ("a", "b", "c"), ("x", "y"))
+    with pytest.raises(ValueError, match="2 clip_steps for 3 clips"):
+        summarize(_records(), ("a", "b", "c"), clip_steps=(4, 4))
+
+
+def test_completion_is_the_played_fraction_of_each_clip():
+    # a and b play all 4 steps of 4-step clips; c stops after 2 of its 5.
+    out = summarize(_records(), ("a", "b", "c"), ("dance", "karate", "dance"), (4, 4, 5))
+    assert [out["clips"][n]["completion"] for n in "abc"] == [1.0, 1.0, 0.4]
+    np.testing.assert_allclose(out["overall"]["completion"], 2.4 / 3)
+    np.testing.assert_allclose(out["per_category"]["dance"]["completion"], 0.7)
+
+
+def test_clip_control_steps_match_the_env_clip_end():
+    spec = load_robot("g1")
+    lib = build_library(load_clips(spec, ("stand",)), spec)
+    # 637 frames at 60 fps = 10.6 s = 530 control steps of 20 ms (the JazzWalk clip).
+    lib = lib.replace(clip_length=np.array([637, 2, 61]), fps=60.0)
+    assert lib.clip_control_steps(0.02) == (530, 1, 50)
 
 
 def test_clip_categories_from_folders():

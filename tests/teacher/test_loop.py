@@ -40,6 +40,12 @@ def test_train_interrupt_resume(tmp_path):
     assert int(resumed.iteration) == 4  # 64 steps / 16 per iteration, continued from 1
     rows = list(csv.DictReader((run / "metrics.csv").open()))
     assert [int(float(r["iteration"])) for r in rows] == [1, 2, 3, 4]
+    # wall_s restarts with each call (the budget's clock); run_wall_s adds the earlier calls'.
+    wall = np.array([float(r["wall_s"]) for r in rows])
+    run_wall = np.array([float(r["run_wall_s"]) for r in rows])
+    assert run_wall[0] == wall[0]
+    np.testing.assert_allclose(run_wall[1:], wall[0] + wall[1:], rtol=1e-9)
+    assert np.all(np.diff(run_wall) > 0)
     # Evaluated at the first call's stop, then every 2 updates and after the last: success vs
     # wall-clock in the training rows, NaN where not evaluated.
     evaluated = [np.isfinite(float(r["eval/success"])) for r in rows]
