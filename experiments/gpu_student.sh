@@ -39,11 +39,13 @@ for kind in "${STUDENTS[@]}"; do
     --iterations-per-update "${ITERS_PER_UPDATE:-10}" --checkpoint-every 10 --noise-sweep \
     "${resume[@]}" | tail -12
 done
-# Sim-to-sim: the teacher and the students exported and played in CPU MuJoCo on the clip.
-[ -f runs/teacher_mujoco.json ] || gj export "$TEACHER" runs/teacher.npz | tail -1
-for who in teacher "${STUDENTS[@]/#/student_}"; do
-  [ "$who" = teacher ] && [ -f runs/teacher_mujoco.json ] && continue
-  [ "$who" = teacher ] || gj export "runs/$who" "runs/$who.npz" | tail -1
+# Sim-to-sim: the students of this call (and the teacher, once per run) exported and played in
+# CPU MuJoCo on the clip.
+played=("${STUDENTS[@]/#/student_}")
+[ -f runs/teacher_mujoco.json ] || played=(teacher "${played[@]}")
+for who in "${played[@]}"; do
+  src="runs/$who"; [ "$who" = teacher ] && src="$TEACHER"
+  gj export "$src" "runs/$who.npz" | tail -1
   python3 -m ghost_jax.cli.main eval "runs/$who.npz" --sim mujoco --motions "$CLIP" --json \
     > "runs/${who}_mujoco.json" 2> "runs/${who}_mujoco.err" || tail -2 "runs/${who}_mujoco.err"
 done
@@ -70,6 +72,7 @@ def sim(who, mjx_eval):
     return {"mjx": pick(mjx_eval["overall"]) if mjx_eval else None,
             "mujoco": pick(mj["overall"]) if mj else None}
 import jax
+from ghost_jax.runs import run_wall
 rec = {"device": jax.devices()[0].device_kind, "date": datetime.date.today().isoformat(),
        "commit": os.environ.get("GHOST_JAX_COMMIT", "unknown"),
        "command": (f"MINUTES={os.environ.get('MINUTES', '3')} "
@@ -85,8 +88,7 @@ for kind in ("diffusion", "mlp"):
     cfg, ev, sweep = (load(run / n) for n in ("config.json", "eval.json", "noise_sweep.json"))
     metrics = run / "metrics.csv"
     rows = list(csv.DictReader(metrics.open())) if metrics.exists() else []
-    last = rows[-1] if rows else {}
-    minutes = float(last.get("run_wall_s") or last.get("wall_s") or 0) / 60
+    minutes = run_wall(rows[-1]) / 60 if rows else 0.0
     rec[kind] = {**sim(f"student_{kind}", ev), "config": cfg and cfg["student"],
                  "iterations": ev and ev.get("iteration"), "env_steps": ev and ev.get("env_steps"),
                  "train_minutes": minutes, "metrics_rows": len(rows)}

@@ -44,6 +44,7 @@ python3 - "$RUN" "$OUT" "$NAME" "$S2S" "${cmd[*]}" <<'PY'
 import csv, datetime, json, os, sys
 run, out, name, s2s_name, command = sys.argv[1:]
 import jax
+from ghost_jax.runs import run_wall
 rows = list(csv.DictReader(open(f"{run}/metrics.csv")))
 def num(x):  # metrics.csv cell -> float, or None where not measured (NaN, missing column)
     try:
@@ -57,8 +58,8 @@ rec = {
     "device": jax.devices()[0].device_kind, "date": datetime.date.today().isoformat(),
     "commit": os.environ.get("GHOST_JAX_COMMIT", "unknown"), "command": command,
     "network": cfg["teacher"]["network"]["kind"], "motions": cfg["motions"],
-    # run_wall_s spans the run's calls (resumes); wall_s is this call's (older files lack run_wall_s)
-    "train_minutes": float(rows[-1].get("run_wall_s") or rows[-1]["wall_s"]) / 60,
+    # the run's minutes over all its calls (resumes); call_minutes: this call's
+    "train_minutes": run_wall(rows[-1]) / 60,
     "call_minutes": float(rows[-1]["wall_s"]) / 60, "env_steps": int(rows[-1]["env_steps"]),
     "steps_per_s_last": float(rows[-1]["steps_per_s"]),
     "success": ev["overall"]["success"], "e_mpjpe": ev["overall"]["e_mpjpe"],

@@ -17,6 +17,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
+from ghost_jax.runs import run_wall
+
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__)
@@ -27,8 +29,7 @@ def main(argv: list[str] | None = None) -> int:
     for path in args.records:
         rec = json.loads(path.read_text())
         curve = rec["curve"]
-        # the run's wall-clock over all its calls (run_wall_s; older records: wall_s)
-        minutes = [(r.get("run_wall_s") or r["wall_s"]) / 60 for r in curve]
+        minutes = [run_wall(r) / 60 for r in curve]  # the run's, over all its calls
         label = f"{rec['network']} {path.stem} ({rec['device']})"
         evals = [(m, r["eval/success"]) for m, r in zip(minutes, curve, strict=True)
                  if r.get("eval/success") is not None]

@@ -11,7 +11,7 @@ from __future__ import annotations
 import csv
 import json
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from types import TracebackType
@@ -112,15 +112,17 @@ def write_eval(run_dir: Path, result: dict, iteration: int, env_steps: int, **ex
     return result
 
 
+def run_wall(row: Mapping[str, Any]) -> float:
+    """A metrics row's wall-clock seconds over all the run's calls: ``run_wall_s``, or ``wall_s``
+    in rows written before that column existed (CSV strings or numbers; 0 when neither)."""
+    return float(row.get("run_wall_s") or row.get("wall_s") or 0.0)
+
+
 def _last_run_wall(csv_path: Path) -> float:
-    """The run's wall-clock seconds at the last row of ``metrics.csv`` (``run_wall_s``, or
-    ``wall_s`` in a file written before that column existed); 0 for a file with no rows."""
+    """``run_wall`` of the last row of ``metrics.csv``; 0 for a file with no rows."""
     with csv_path.open(newline="") as f:
         rows = list(csv.DictReader(f))
-    if not rows:
-        return 0.0
-    last = rows[-1]
-    return float(last.get("run_wall_s") or last.get("wall_s") or 0.0)
+    return run_wall(rows[-1]) if rows else 0.0
 
 
 class RunLog:

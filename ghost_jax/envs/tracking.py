@@ -44,7 +44,7 @@ from ghost_jax.envs.rewards import (
     tracking_reward_terms,
 )
 from ghost_jax.eval.metrics import STEP_METRICS, step_metrics
-from ghost_jax.motion.library import MotionLibrary, frame_at
+from ghost_jax.motion.library import CLIP_END_TOL, MotionLibrary, frame_at
 from ghost_jax.robots.spec import RobotSpec
 
 
@@ -235,7 +235,7 @@ class TrackingEnv:
 
         causes = (*termination_causes(robot, ref, self.ids, params.termination), is_nan)
         terminated = jnp.any(jnp.stack(causes))
-        clip_over = t >= self.lib.clip_duration(info.clip) - 1e-6
+        clip_over = t >= self.lib.clip_duration(info.clip) - CLIP_END_TOL
         truncated = ((info.step >= self.cfg.episode_steps) | clip_over) & ~terminated
         done = terminated | truncated
 

@@ -23,6 +23,7 @@ import numpy as np
 from ghost_jax.envs.config import default_params, eval_params
 from ghost_jax.envs.tracking import EnvState, TrackingEnv
 from ghost_jax.eval.metrics import STEP_METRICS, episode_success
+from ghost_jax.motion.library import MotionLibrary
 
 Policy = Callable[[jax.Array], jax.Array]  # raw actor obs (N, A_obs) -> action (N, A)
 # (batched env state (N,), control step () int32) -> action (N, A): policies that need more
@@ -118,11 +119,10 @@ def summarize(records: dict, clip_names: tuple[str, ...],
     return result
 
 
-def summarize_env(records: dict, env: TrackingEnv) -> dict:
-    """``summarize`` with the names, categories and control steps of ``env``'s clips."""
-    lib = env.lib
+def summarize_clips(records: dict, lib: MotionLibrary, control_dt: float) -> dict:
+    """``summarize`` with the names, categories and control steps of ``lib``'s clips."""
     return summarize(records, lib.clip_names, lib.clip_categories,
-                     lib.clip_control_steps(env.cfg.control_dt))
+                     lib.clip_control_steps(control_dt))
 
 
 def _mean(rows: list[dict]) -> dict[str, float]:
@@ -163,7 +163,7 @@ class Evaluator:
     def __call__(self, params: Any) -> dict:
         params = jax.device_get(params)
         run = self._jit if self._compiled is None else self._compiled.result()
-        return summarize_env(run(self.env, params), self.env)
+        return summarize_clips(run(self.env, params), self.env.lib, self.env.cfg.control_dt)
 
 
 def evaluate(env: TrackingEnv, policy: Policy, key: jax.Array | None = None) -> dict:

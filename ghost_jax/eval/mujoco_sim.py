@@ -35,12 +35,13 @@ from ghost_jax.envs.config import TerminationParams, default_params
 from ghost_jax.envs.physics import physics_ids
 from ghost_jax.envs.tracking import TERMINATION_METRICS
 from ghost_jax.eval.metrics import STEP_METRICS
-from ghost_jax.eval.mjx_eval import summarize
+from ghost_jax.eval.mjx_eval import summarize_clips
 from ghost_jax.eval.mujoco_obs import Sensed, make_observer, reference_state, sensed
 from ghost_jax.export.policy_file import PolicyFile, PolicyFileError
 from ghost_jax.export.student_file import StudentFile, library_latents, policy_kind, read_policy
 from ghost_jax.motion.clip import MotionClip
 from ghost_jax.motion.library import (
+    CLIP_END_TOL,
     DEFAULT_FPS,
     MotionLibrary,
     build_library,
@@ -260,7 +261,7 @@ class MujocoRunner:
         causes = [*causes, is_nan]
         cause = next((TERMINATION_METRICS[i] for i, c in enumerate(causes) if c), None)
         terminated = cause is not None
-        truncated = self.time >= self.clip_duration() - 1e-6 and not terminated
+        truncated = self.time >= self.clip_duration() - CLIP_END_TOL and not terminated
         self.last_action = action
         self.observe(action)
         return StepResult(metrics, terminated, truncated, cause, self.time)
@@ -328,8 +329,7 @@ def evaluate_mujoco(policy_file: PolicyFile | str | os.PathLike,
             fill = x[-1] if k in STEP_METRICS or k == "done" else 0.0
             cols.append(np.concatenate([x, np.full(num_steps - len(x), fill, np.float32)]))
         records[k] = np.stack(cols, axis=1)  # (T, C)
-    result = summarize(records, lib.clip_names, lib.clip_categories,
-                       lib.clip_control_steps(pf.control_dt))
+    result = summarize_clips(records, lib, pf.control_dt)
     result.update(
         sim="mujoco", policy=str(pf.path) if pf.path else None, kind=policy_kind(pf),
         perturb=perturb.to_dict(),

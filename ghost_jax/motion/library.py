@@ -23,6 +23,9 @@ from ghost_jax.robots.spec import RobotSpec
 
 DEFAULT_FPS = 50.0
 MIN_FRAMES = 2
+# A clip is over once the playback time reaches its duration less this (s): the rule of the MJX
+# env, the MuJoCo runner and ``MotionLibrary.clip_control_steps``.
+CLIP_END_TOL = 1e-6
 
 
 @struct.dataclass
@@ -93,9 +96,10 @@ class MotionLibrary:
 
     def clip_control_steps(self, control_dt: float) -> tuple[int, ...]:
         """(C,) control steps that play each clip from its first frame to its end (the env's
-        clip-over rule: ``k * control_dt >= duration``, to a microsecond)."""
+        clip-over rule: ``k * control_dt >= duration - CLIP_END_TOL``)."""
         durations = (np.asarray(self.clip_length, np.float64) - 1) / self.fps
-        return tuple(int(k) for k in np.maximum(np.ceil((durations - 1e-6) / control_dt), 1))
+        steps = np.ceil((durations - CLIP_END_TOL) / control_dt)
+        return tuple(int(k) for k in np.maximum(steps, 1))
 
     def clip_frames(self, clip: int) -> MotionFrame:
         """All frames of one clip (host-side indexing, for evaluation and export)."""

@@ -24,7 +24,7 @@ from ghost_jax.eval.mjx_eval import (
     eval_steps,
     evaluation_env,
     rollout_clips,
-    summarize_env,
+    summarize_clips,
 )
 from ghost_jax.student.dagger import student_inputs
 
@@ -79,8 +79,9 @@ def _evaluate(
     env = evaluation_env(env)
     num_steps = eval_steps(env)
     key = jax.random.PRNGKey(0) if key is None else key
-    return [summarize_env(_run(env, act, params, latents, jnp.float32(s), key,
-                               num_steps=num_steps), env) for s in sigmas]
+    return [summarize_clips(_run(env, act, params, latents, jnp.float32(s), key,
+                                 num_steps=num_steps), env.lib, env.cfg.control_dt)
+            for s in sigmas]
 
 
 def evaluate_student(
