@@ -11,7 +11,8 @@
 # calls: what a warm machine still holds, else the student_runs.tgz an earlier call returned
 # (put it in .data/); this call returns the latent and student runs (config, metrics, newest
 # checkpoint) as $OUT/student_runs.tgz. LOCAL=1 runs it here (CPU) as a smoke test, with
-# NUM_ENVS small.
+# NUM_ENVS small. STUDENT_FLAGS: more `ghost-jax train student` flags, word-split (e.g.
+# "--learning-rate 3e-4 --beta-start 0.5 --beta-iterations 20").
 set -uo pipefail
 source experiments/device_setup.sh  # LOCAL=1: a smoke run here (CPU, installed venv)
 OUT="${OUT:-$PWD/experiments/results}"
@@ -37,7 +38,7 @@ for kind in "${STUDENTS[@]}"; do
   gj train student --teacher "$TEACHER" --latent runs/latent --out "$run" \
     --kind "$kind" --num-envs "$NUM_ENVS" --steps 2000000000 --minutes "$MINUTES" \
     --iterations-per-update "${ITERS_PER_UPDATE:-10}" --checkpoint-every 10 --noise-sweep \
-    "${resume[@]}" | tail -12
+    ${STUDENT_FLAGS:-} "${resume[@]}" | tail -12
 done
 # Sim-to-sim: the students of this call (and the teacher, once per run) exported and played in
 # CPU MuJoCo on the clip.
@@ -77,6 +78,7 @@ rec = {"device": jax.devices()[0].device_kind, "date": datetime.date.today().iso
        "commit": os.environ.get("GHOST_JAX_COMMIT", "unknown"),
        "command": (f"MINUTES={os.environ.get('MINUTES', '3')} "
                    f"STUDENTS='{os.environ.get('STUDENTS', 'diffusion mlp')}' "
+                   f"STUDENT_FLAGS='{os.environ.get('STUDENT_FLAGS', '')}' "
                    "bash experiments/gpu_student.sh"),
        "teacher": sim("teacher", load("runs/teacher_single_clip/eval.json"))}
 sweeps = []

@@ -7,6 +7,7 @@
 #   NETWORK  mlp | moe | dmoe;  NAME  the run and its record (default teacher_single_clip)
 #   MINUTES  the training budget, compile included;  NUM_ENVS, ITERS_PER_UPDATE
 #   EVAL_EVERY  updates between MJX evaluations of every clip (the success-vs-time curve)
+#   TEACHER_FLAGS  more `ghost-jax train teacher` flags, word-split (e.g. "--init-std 0.5")
 # Writes $NAME.json (with per-category metrics), ${NAME}_sim2sim.json (sim2sim.json for the
 # default NAME), metrics.csv, eval.json, policy.npz, sim2sim.png and ${NAME}_run.tgz
 # (teacher_run.tgz for the default NAME) into $OUT; videos are rendered off the device.
@@ -25,6 +26,8 @@ cmd=(python3 -m ghost_jax.cli.main train teacher --out "$RUN" --motions "${MOTIO
      --network "${NETWORK:-dmoe}" --num-envs "${NUM_ENVS:-4096}" --steps 2000000000 --minutes "$MINUTES"
      --iterations-per-update "${ITERS_PER_UPDATE:-10}" --checkpoint-every 10
      --eval-every "${EVAL_EVERY:-10}")
+# shellcheck disable=SC2206
+cmd+=(${TEACHER_FLAGS:-})
 # A run left on this warm machine by the last call, or one that came back from an earlier call
 # (.data/$ARCHIVE), continues from its checkpoint.
 if [ -d "$RUN/checkpoints" ]; then cmd+=(--resume)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from pathlib import Path
 from typing import Annotated, Literal
 
@@ -27,6 +28,11 @@ class TrainTeacher:
     rollout_steps: int = 24
     iterations_per_update: int = 10
     hidden: tuple[int, ...] = (512, 256, 128)
+    init_std: float = 1.0
+    """Initial std of the Gaussian policy, in action units (RoboGhost / rsl_rl: 1.0)."""
+    num_epochs: int = 5
+    num_minibatches: int | None = None
+    """SGD minibatches per epoch (default: 4, or 1 below 4 envs)."""
     num_bins: int = 20
     devices: int = 1
     """Data-parallel over this many local devices (envs split, parameters replicated)."""
@@ -60,12 +66,15 @@ def run_train(cmd: TrainTeacher) -> int:
     from ghost_jax.teacher import loop
     from ghost_jax.teacher.train import TeacherConfig
 
-    num_minibatches = 4 if cmd.num_envs >= 4 else 1
+    if cmd.init_std <= 0 or cmd.num_epochs < 1 or (cmd.num_minibatches or 1) < 1:
+        raise ValueError("--init-std must be > 0, --num-epochs and --num-minibatches >= 1")
+    num_minibatches = cmd.num_minibatches or (4 if cmd.num_envs >= 4 else 1)
     teacher = TeacherConfig(
-        num_envs=cmd.num_envs, rollout_steps=cmd.rollout_steps,
+        num_envs=cmd.num_envs, rollout_steps=cmd.rollout_steps, num_epochs=cmd.num_epochs,
         num_minibatches=num_minibatches, iterations_per_update=cmd.iterations_per_update,
         network=NetworkConfig(kind="mlp" if cmd.network == "dmoe" else cmd.network,
-                              actor_hidden=cmd.hidden, critic_hidden=cmd.hidden),
+                              actor_hidden=cmd.hidden, critic_hidden=cmd.hidden,
+                              init_log_std=math.log(cmd.init_std)),
         num_bins=cmd.num_bins, cat=cmd.cat,
     )
     cfg = loop.RunConfig(teacher=teacher, motions=cmd.motions, motion_fps=cmd.fps,
