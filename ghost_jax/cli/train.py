@@ -6,9 +6,12 @@ import dataclasses
 import json
 import math
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import TYPE_CHECKING, Annotated, Literal
 
 import tyro
+
+if TYPE_CHECKING:
+    from ghost_jax.teacher.loop import RunConfig
 
 
 @dataclasses.dataclass(frozen=True)
@@ -61,14 +64,16 @@ class Eval:
 TrainCommand = Annotated[TrainTeacher, tyro.conf.subcommand("teacher")]
 
 
-def run_train(cmd: TrainTeacher) -> int:
+def run_config(cmd: TrainTeacher) -> RunConfig:
+    """The ``loop.RunConfig`` that ``cmd`` asks for (bad flag values raise ``ValueError``)."""
     from ghost_jax.nets.actor_critic import NetworkConfig
     from ghost_jax.teacher import loop
     from ghost_jax.teacher.train import TeacherConfig
 
-    if cmd.init_std <= 0 or cmd.num_epochs < 1 or (cmd.num_minibatches or 1) < 1:
+    minibatches = cmd.num_minibatches
+    if cmd.init_std <= 0 or cmd.num_epochs < 1 or (minibatches is not None and minibatches < 1):
         raise ValueError("--init-std must be > 0, --num-epochs and --num-minibatches >= 1")
-    num_minibatches = cmd.num_minibatches or (4 if cmd.num_envs >= 4 else 1)
+    num_minibatches = minibatches if minibatches is not None else (4 if cmd.num_envs >= 4 else 1)
     teacher = TeacherConfig(
         num_envs=cmd.num_envs, rollout_steps=cmd.rollout_steps, num_epochs=cmd.num_epochs,
         num_minibatches=num_minibatches, iterations_per_update=cmd.iterations_per_update,
@@ -82,9 +87,13 @@ def run_train(cmd: TrainTeacher) -> int:
                          checkpoint_every=cmd.checkpoint_every, max_minutes=cmd.minutes,
                          eval_every=cmd.eval_every if cmd.evaluate else None,
                          devices=cmd.devices)
-    if cmd.network == "dmoe":
-        cfg = _with_dmoe(cfg)
-    loop.train(cfg, cmd.out, resume=cmd.resume)
+    return _with_dmoe(cfg) if cmd.network == "dmoe" else cfg
+
+
+def run_train(cmd: TrainTeacher) -> int:
+    from ghost_jax.teacher import loop
+
+    loop.train(run_config(cmd), cmd.out, resume=cmd.resume)
     print(f"run directory: {cmd.out} (config.json, checkpoints/, metrics.csv, tb/)")
     if cmd.evaluate:  # the loop evaluated after its last update
         from ghost_jax.eval.report import result_lines
