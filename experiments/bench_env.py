@@ -305,9 +305,15 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p.add_argument("--no-autotune-variant", action="store_true",
                    help="also time ours at the largest --num-envs compiled with XLA's GPU GEMM "
                         "autotuning off (xla_gpu_autotune_level=0): compile time vs speed")
+    p.add_argument("--extras-only", action="store_true",
+                   help="time only the extras (--raw-physics, --no-autotune-variant) at the "
+                        "largest --num-envs, without the head-to-head rows")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, default=DEFAULT_OUT)
-    return p.parse_args(argv)
+    args = p.parse_args(argv)
+    if args.extras_only and not (args.raw_physics or args.no_autotune_variant):
+        p.error("--extras-only needs --raw-physics or --no-autotune-variant")
+    return args
 
 
 def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
@@ -388,7 +394,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         largest_only.append("ours_noautotune")
 
     rows: dict[int, dict[str, Any]] = {}
-    for n in args.num_envs:
+    for n in [max(args.num_envs)] if args.extras_only else args.num_envs:
         row: dict[str, Any] = {"num_envs": n}
         names = [v for v, _ in variants if v not in largest_only or n == max(args.num_envs)]
         for name in dict.fromkeys([*names, "playground"]):
@@ -400,9 +406,12 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     # The head-to-head columns (ours with DR, playground) first at every size, then ours
     # without DR, so that a --time-budget cut loses the least important numbers.
     main_names = [v for v, _ in variants if v != "ours_nodr" and v not in largest_only]
+    if args.extras_only:
+        main_names = []
     order = [(n, v) for n in args.num_envs for v in main_names]
     order += [(max(args.num_envs), v) for v in largest_only]
-    order += [(n, "ours_nodr") for n in args.num_envs if "ours_nodr" in builders]
+    if not args.extras_only:
+        order += [(n, "ours_nodr") for n in args.num_envs if "ours_nodr" in builders]
     skipped: list[str] = []
 
     def measure(job: Job) -> None:

@@ -15,6 +15,7 @@
 # BENCH_TIME_BUDGET (s, default 300): no compile stage starts after it;
 # BENCH_TIMEOUT (s, default 540) kills the benchmark, keeping the call under the 10 min cap.
 # BENCH_NUM_ENVS (default "1024 4096 8192"): the sizes, the first one compiled alone.
+# BENCH_EXTRAS_ONLY=1: only the extras at the largest size, into env_throughput_extras.json.
 set -uo pipefail
 
 NO_COMPILE_CACHE=1 source experiments/device_setup.sh  # timed compiles: no XLA cache
@@ -25,13 +26,15 @@ mkdir -p "$OUT" experiments/results
 nvidia-smi -L
 python3 -c "import jax, mujoco; print('jax', jax.__version__, jax.devices(), 'mujoco', mujoco.__version__)"
 
-timeout -s INT "${BENCH_TIMEOUT:-540}" python3 -m experiments.bench_env \
+name=env_throughput extra=()
+if [ -n "${BENCH_EXTRAS_ONLY:-}" ]; then name=env_throughput_extras extra=(--extras-only); fi
+timeout -s INT "${BENCH_TIMEOUT:-540}" python3 -m experiments.bench_env "${extra[@]}" \
   --num-envs ${BENCH_NUM_ENVS:-1024 4096 8192} --steps 50 --repeats 5 --playground --playground-no-dr \
   --no-ours-nodr --raw-physics --no-autotune-variant --compile-workers 8 --time-budget "${BENCH_TIME_BUDGET:-300}" \
-  --out "$OUT/env_throughput.json" 2>&1 | tee "$OUT/bench_env.log"
+  --out "$OUT/$name.json" 2>&1 | tee "$OUT/bench_env.log"
 rc=${PIPESTATUS[0]}
 
-if [ -f "$OUT/env_throughput.json" ] && ! [ "$OUT/env_throughput.json" -ef experiments/results/env_throughput.json ]; then
-  cp "$OUT/env_throughput.json" experiments/results/env_throughput.json
+if [ -f "$OUT/$name.json" ] && ! [ "$OUT/$name.json" -ef "experiments/results/$name.json" ]; then
+  cp "$OUT/$name.json" "experiments/results/$name.json"
 fi
 exit "$rc"
