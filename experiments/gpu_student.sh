@@ -35,6 +35,7 @@ gj() { python3 -m ghost_jax.cli.main "$@" 2>&1 | grep -v "Failed to import"; }
 for kind in "${STUDENTS[@]}"; do
   run="runs/student_$kind" resume=()
   [ -d "$run/checkpoints" ] && resume=(--resume)
+  # shellcheck disable=SC2086  # STUDENT_FLAGS is word-split on purpose
   gj train student --teacher "$TEACHER" --latent runs/latent --out "$run" \
     --kind "$kind" --num-envs "$NUM_ENVS" --steps 2000000000 --minutes "$MINUTES" \
     --iterations-per-update "${ITERS_PER_UPDATE:-10}" --checkpoint-every 10 --noise-sweep \

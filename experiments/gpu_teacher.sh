@@ -7,6 +7,7 @@
 #   NETWORK  mlp | moe | dmoe;  NAME  the run and its record (default teacher_single_clip)
 #   MINUTES  the training budget, compile included;  NUM_ENVS, ITERS_PER_UPDATE
 #   EVAL_EVERY  updates between MJX evaluations of every clip (the success-vs-time curve)
+#   SIM2SIM=0  no CPU-MuJoCo evaluation of the exported policy in this call
 #   TEACHER_FLAGS  more `ghost-jax train teacher` flags, word-split (e.g. "--init-std 0.5")
 # Writes $NAME.json (with per-category metrics), ${NAME}_sim2sim.json (sim2sim.json for the
 # default NAME), metrics.csv, eval.json, policy.npz, sim2sim.png and ${NAME}_run.tgz
@@ -35,11 +36,16 @@ elif [ -f ".data/$ARCHIVE" ]; then tar xzf ".data/$ARCHIVE" && cmd+=(--resume); 
 echo "${cmd[*]}"
 "${cmd[@]}" 2>&1 | grep -v "Failed to import" | tail -20
 cp "$RUN/metrics.csv" "$RUN/eval.json" "$OUT/" 2>/dev/null
-# Sim-to-sim: export, evaluate the policy file in CPU MuJoCo on the same clip.
+# Sim-to-sim: export, evaluate the policy file in CPU MuJoCo on the same clips (SIM2SIM=0
+# skips the MuJoCo part, e.g. in the first call of a run that continues: one CPU core plays
+# the clips one after another).
 python3 -m ghost_jax.cli.main export "$RUN" "$OUT/policy.npz" 2>&1 | grep -v "Failed to import" | tail -2
-python3 -m ghost_jax.cli.main eval "$OUT/policy.npz" --sim mujoco --motions "${MOTIONS[@]}" --json \
-  --out "$RUN/sim2sim" > "$RUN/mujoco_eval.json" 2>"$RUN/mujoco_eval.err"; tail -3 "$RUN/mujoco_eval.err"
-cp "$RUN/sim2sim/sim2sim.png" "$OUT/" 2>/dev/null
+rm -f "$RUN/mujoco_eval.json"
+if [ "${SIM2SIM:-1}" != 0 ]; then
+  python3 -m ghost_jax.cli.main eval "$OUT/policy.npz" --sim mujoco --motions "${MOTIONS[@]}" --json \
+    --out "$RUN/sim2sim" > "$RUN/mujoco_eval.json" 2>"$RUN/mujoco_eval.err"; tail -3 "$RUN/mujoco_eval.err"
+  cp "$RUN/sim2sim/sim2sim.png" "$OUT/" 2>/dev/null
+fi
 # The run (config, metrics, newest checkpoint) comes back as one file, to resume or distil from.
 latest=$(ls -d "$RUN"/checkpoints/[0-9]* 2>/dev/null | sort -V | tail -1)
 tar czf "$OUT/$ARCHIVE" "$RUN/config.json" "$RUN/metrics.csv" "$RUN/eval.json" "$latest"
@@ -81,7 +87,7 @@ try:
     s2s = {"device": rec["device"], "date": rec["date"], "commit": rec["commit"],
            "policy": f"{run} (teacher, {rec['network']}, {rec['env_steps']} env steps)",
            "clips": list(ev["clips"]), "mjx": pick(ev["overall"]), "mujoco": pick(mj["overall"]),
-           "mujoco_clips": mj["clips"]}
+           "mujoco_clips": mj["clips"], "mujoco_per_category": mj.get("per_category")}
     json.dump(s2s, open(f"{out}/{s2s_name}.json", "w"), indent=1)
     print("sim2sim", json.dumps({"mjx": s2s["mjx"], "mujoco": s2s["mujoco"]}))
 except Exception as err:  # the teacher record stands on its own
