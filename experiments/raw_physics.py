@@ -111,7 +111,7 @@ class RawPhysicsBench:
         return RawState(data=data, reward=data.qpos[:, 2])
 
     def describe(self, state: RawState) -> dict[str, Any]:
-        from experiments.bench_env import physics_settings
+        from experiments.env_timing import physics_settings
 
         s = physics_settings(self.mj_model, self.mjx_model, state.data, self.substeps)
         s.update(env=f"{self.variant}: batched mjx.step only (no task, no reset)")
