@@ -29,6 +29,10 @@ class TrackingConfig:
         observations and rewards see the current state (else they lag one substep).
       action_clip: actions are clipped to ±action_clip before use (PD targets stay within
         q0 ± action_clip·s, and the action-rate penalty stays bounded).
+      reward_dt_scale: the step reward is ``control_dt · Σ terms`` (Isaac Lab's convention,
+        which BeyondMimic trains with): returns are then O(1–10), the scale that rsl_rl's
+        PPO constants (absolute value clip 0.2, gradient-norm clip 1.0) are tuned for. The
+        ``reward/*`` metrics stay the unscaled terms.
     """
 
     control_dt: float = 0.02
@@ -39,6 +43,7 @@ class TrackingConfig:
     domain_randomization: bool = True
     refresh_kinematics: bool = True
     action_clip: float = 5.0
+    reward_dt_scale: bool = True
 
     @property
     def episode_steps(self) -> int:

@@ -231,7 +231,8 @@ class TrackingEnv:
             penalty_terms(action, info.last_action, robot.joint_pos, self.joint_range,
                           undesired, params.reward)
         )
-        reward = jnp.where(is_nan, 0.0, sum(terms.values()))
+        scale = self.cfg.control_dt if self.cfg.reward_dt_scale else 1.0
+        reward = jnp.where(is_nan, 0.0, scale * sum(terms.values()))
 
         causes = (*termination_causes(robot, ref, self.ids, params.termination), is_nan)
         terminated = jnp.any(jnp.stack(causes))

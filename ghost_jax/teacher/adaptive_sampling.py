@@ -5,8 +5,9 @@ Each clip ``c`` of length ``L_c`` frames is cut into ``K`` bins; bin ``k`` cover
 bins (uniform at start). When an episode fails in bin ``k``, the bins that *led* to the failure
 are made likelier starts: bins ``k, k−1, …, k−s`` (``s = horizon − 1``, clipped at 0, never
 wrapping) get ``+p·γ^u`` (``u`` = bins back), then every reachable bin is floored and each clip
-renormalised. At reset, a bin is drawn from its clip's distribution and the start frame
-uniformly inside it.
+renormalised. At reset, a bin is drawn from its clip's start distribution
+(``start_probs``: the weights mixed with a uniform share, as BeyondMimic does) and the start
+frame uniformly inside it.
 
 Failures of one batch are added together before a single renormalisation. Clips shorter than
 ``K`` frames have empty bins; those are masked out (weight 0) and never drawn.
@@ -38,6 +39,10 @@ class SamplerParams:
     floor: Scalar = 1e-6
     ema: Scalar = 0.99  # per-episode EMA factor of the failure rates
     clip_fail_mix: Scalar = 0.0  # 0: draw clips uniformly; 1: ∝ clip failure rate
+    # Share of start-bin draws that are uniform over the clip's bins (BeyondMimic: 0.1). The
+    # causal weights alone drain the bins before the hard part, the clip's first frames
+    # included, where every evaluation starts (RoboGhost's sampler: 0).
+    uniform_mix: Scalar = 0.1
     horizon: int = struct.field(pytree_node=False, default=4)  # bins raised per failure
     relative_floor: bool = struct.field(pytree_node=False, default=False)
 
@@ -150,10 +155,18 @@ def update(
     )
 
 
+def start_probs(state: SamplerState, params: SamplerParams = DEFAULT_PARAMS) -> jax.Array:
+    """Start-bin probabilities ``(1 − u)·weights + u·uniform`` over each clip's non-empty bins
+    (``u = params.uniform_mix``): (C, K), rows sum to 1, empty bins 0."""
+    uniform = state.bin_mask / jnp.sum(state.bin_mask, axis=-1, keepdims=True)
+    return (1.0 - params.uniform_mix) * state.weights + params.uniform_mix * uniform
+
+
 def sample(
-    key: jax.Array, state: SamplerState, clip_ids: jax.Array, clip_lengths: jax.Array
+    key: jax.Array, state: SamplerState, clip_ids: jax.Array, clip_lengths: jax.Array,
+    params: SamplerParams = DEFAULT_PARAMS,
 ) -> jax.Array:
-    """Start frames for ``clip_ids`` (N,): bin ~ Cat(weights[clip]), frame ~ U(bin).
+    """Start frames for ``clip_ids`` (N,): bin ~ Cat(start_probs[clip]), frame ~ U(bin).
 
     Args:
       key: PRNG key.
@@ -167,7 +180,7 @@ def sample(
     """
     key_bin, key_frame = jax.random.split(key)
     num_bins = state.weights.shape[-1]
-    logits = jnp.log(state.weights[clip_ids])  # empty bins: −inf, never drawn
+    logits = jnp.log(start_probs(state, params)[clip_ids])  # empty bins: −inf, never drawn
     k = jax.random.categorical(key_bin, logits, axis=-1)
     lo, hi = bin_edges(clip_lengths[clip_ids], num_bins)  # (N, K)
     lo_k = jnp.take_along_axis(lo, k[:, None], axis=-1)[:, 0]

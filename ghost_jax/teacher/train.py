@@ -156,7 +156,7 @@ def make_train(cfg: TeacherConfig, env: TrackingEnv) -> Teacher:
         params = network.init(key_net)
         sampler = sampling.init_sampler(env.lib.clip_length, cfg.num_bins)
         env_params = default_params(env.lib.num_clips, cfg.num_bins).replace(
-            start_bin_probs=sampler.weights)
+            start_bin_probs=sampling.start_probs(sampler, hyper.sampler))
         env_state = v_reset(env, jax.random.split(key_env, cfg.num_envs), env_params)
         state = TrainState(
             ppo=init_train_state(params, optimizer, hyper.ppo),
@@ -249,7 +249,7 @@ def make_train(cfg: TeacherConfig, env: TrackingEnv) -> Teacher:
                                   ended=ended.reshape(-1))
         env_params = state.env_params.replace(
             start_clip_probs=sampling.clip_probs(sampler, hyper.sampler),
-            start_bin_probs=sampler.weights)
+            start_bin_probs=sampling.start_probs(sampler, hyper.sampler))
         new_state = TrainState(ppo_state, actor_norm, critic_norm, sampler, env_params,
                                env_state, cat_state, key, state.iteration + 1)
         metrics = _iteration_metrics(env_metrics, ends, sgd_metrics, sampler, traj)

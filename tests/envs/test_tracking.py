@@ -64,8 +64,13 @@ def test_rollout_100_steps_is_finite_and_rewards_in_range(setup):
         state = step(env, state, action, params)
         rewards.append(np.asarray(state.reward))
         dones.append(np.asarray(state.done))
+        # The step reward is control_dt times the sum of the logged (unscaled) terms.
+        terms = sum(np.asarray(v) for k, v in state.metrics.items() if k.startswith("reward/"))
+        np.testing.assert_allclose(rewards[-1], env.cfg.control_dt * terms, rtol=1e-5,
+                                   atol=1e-7)
     assert _finite(state)
-    rewards = np.stack(rewards)
+    assert env.cfg.reward_dt_scale
+    rewards = np.stack(rewards) / env.cfg.control_dt
     # Tracking terms lie in [0, Σ weights] = [0, 5.5]; penalties only subtract.
     assert rewards.max() <= 5.5 + 1e-4
     assert rewards.mean() > 1.0  # small random actions around the reference track it roughly

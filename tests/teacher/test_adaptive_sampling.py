@@ -14,10 +14,12 @@ from ghost_jax.teacher.adaptive_sampling import (
     sample,
     sample_clips,
     sampler_metrics,
+    start_probs,
     update,
 )
 
 HAND = SamplerParams(increment=0.1, decay=0.5, horizon=3)
+NO_MIX = SamplerParams(uniform_mix=0.0)  # draw from the causal weights alone
 update_jit = jax.jit(update)
 sample_jit = jax.jit(sample)
 clip_probs_jit = jax.jit(clip_probs)
@@ -90,7 +92,7 @@ def test_sample__frames_inside_drawn_bin_and_clip():
     state = init_sampler(lengths, 5)
     one_hot = jnp.zeros((3, 5)).at[0, 3].set(1.0).at[1, 2].set(1.0).at[2, 3].set(1.0)
     ids = jnp.arange(3000) % 3
-    frames = sample_jit(jax.random.key(0), state.replace(weights=one_hot), ids, lengths)
+    frames = sample_jit(jax.random.key(0), state.replace(weights=one_hot), ids, lengths, NO_MIX)
     np.testing.assert_array_equal(frame_to_bin(frames, lengths[ids], 5), jnp.array([3, 2, 3])[ids])
     np.testing.assert_array_equal(np.unique(frames[ids == 1]), [3, 4])  # bin 2 of L=7: [3, 5)
     # uniform weights: every frame lies in its clip, short clips never hit empty bins
@@ -103,7 +105,8 @@ def test_sample__heavy_bin_gets_its_probability():
     lengths = jnp.array([40])
     state = init_sampler(lengths, 4).replace(weights=jnp.array([[0.7, 0.1, 0.1, 0.1]]))
     n = 20_000
-    frames = np.asarray(sample_jit(jax.random.key(2), state, jnp.zeros(n, jnp.int32), lengths))
+    frames = np.asarray(sample_jit(jax.random.key(2), state, jnp.zeros(n, jnp.int32), lengths,
+                                   NO_MIX))
     bins = frames // 10
     np.testing.assert_allclose(np.bincount(bins, minlength=4) / n, [0.7, 0.1, 0.1, 0.1],
                                atol=0.015)  # σ ≈ 0.003
@@ -152,3 +155,20 @@ def test_update__jits_for_thousands_of_envs_and_vmaps_over_params():
     weights, entropy = sweep(params)
     assert weights.shape == (2, num_clips, 20)
     assert float(entropy[1]) < float(entropy[0]) < 1.0  # larger increments: sharper
+
+
+def test_start_probs__uniform_share_over_non_empty_bins():
+    lengths = jnp.array([40, 2])  # clip 1 has 2 frames: bins 0 and 2 of 4 hold one each
+    state = init_sampler(lengths, 4)
+    w = jnp.array([[0.7, 0.1, 0.1, 0.1], [1.0, 0.0, 0.0, 0.0]])
+    state = state.replace(weights=w)
+    probs = jax.jit(start_probs)(state, SamplerParams(uniform_mix=0.2))
+    # clip 0: 0.8·w + 0.2·0.25; clip 1: 0.8·w + 0.2·0.5 on its two non-empty bins
+    np.testing.assert_allclose(probs, [[0.61, 0.13, 0.13, 0.13], [0.9, 0.0, 0.1, 0.0]],
+                               rtol=1e-6)
+    np.testing.assert_allclose(start_probs(state, NO_MIX), w)
+    # the default (BeyondMimic's 0.1) keeps a drained first bin drawn at >= 0.1/K
+    drained = state.replace(weights=jnp.array([[0.0, 0.0, 0.0, 1.0], [1.0, 0.0, 0.0, 0.0]]))
+    frames = np.asarray(sample_jit(jax.random.key(3), drained, jnp.zeros(20_000, jnp.int32),
+                                   lengths))
+    np.testing.assert_allclose(np.mean(frames < 10), 0.025, atol=0.005)  # σ ≈ 0.0011
