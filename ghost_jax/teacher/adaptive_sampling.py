@@ -27,7 +27,8 @@ Scalar = float | jax.Array
 
 @struct.dataclass
 class SamplerParams:
-    """Traced knobs of the sampler (RoboGhost defaults) plus two static ones.
+    """Traced knobs of the sampler (RoboGhost's causal update; BeyondMimic's uniform share of
+    start draws) plus two static ones.
 
     ``floor`` is absolute (every reachable bin keeps weight ≥ floor before renormalising)
     unless ``relative_floor``: then it is a fraction of the uniform share, ``floor / K_valid``
