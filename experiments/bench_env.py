@@ -166,8 +166,11 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, default=DEFAULT_OUT)
     args = p.parse_args(argv)
-    if args.extras_only and not (args.raw_physics or args.no_autotune_variant):
-        p.error("--extras-only needs --raw-physics or --no-autotune-variant")
+    if args.extras_only:
+        if not (args.raw_physics or args.no_autotune_variant):
+            p.error("--extras-only needs --raw-physics or --no-autotune-variant")
+        # the extras run at the largest size only; no head-to-head rows, no ours-without-DR
+        args.num_envs, args.no_ours_nodr = [max(args.num_envs)], True
     return args
 
 
@@ -249,7 +252,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         largest_only.append("ours_noautotune")
 
     rows: dict[int, dict[str, Any]] = {}
-    for n in [max(args.num_envs)] if args.extras_only else args.num_envs:
+    for n in args.num_envs:
         row: dict[str, Any] = {"num_envs": n}
         names = [v for v, _ in variants if v not in largest_only or n == max(args.num_envs)]
         for name in dict.fromkeys([*names, "playground"]):
@@ -260,13 +263,11 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     builders = dict(variants)
     # The head-to-head columns (ours with DR, playground) first at every size, then ours
     # without DR, so that a --time-budget cut loses the least important numbers.
-    main_names = [v for v, _ in variants if v != "ours_nodr" and v not in largest_only]
-    if args.extras_only:
-        main_names = []
+    main_names = [] if args.extras_only else [v for v, _ in variants
+                                              if v != "ours_nodr" and v not in largest_only]
     order = [(n, v) for n in args.num_envs for v in main_names]
     order += [(max(args.num_envs), v) for v in largest_only]
-    if not args.extras_only:
-        order += [(n, "ours_nodr") for n in args.num_envs if "ours_nodr" in builders]
+    order += [(n, "ours_nodr") for n in args.num_envs if "ours_nodr" in builders]
     skipped: list[str] = []
 
     def measure(job: Job) -> None:

@@ -86,11 +86,16 @@ def frame_to_bin(frames: jax.Array, clip_lengths: jax.Array, num_bins: int) -> j
     return jnp.clip(f * num_bins // length, 0, num_bins - 1)
 
 
+def _uniform(mask: jax.Array) -> jax.Array:
+    """Uniform probabilities over each clip's non-empty bins: (C, K) bool -> (C, K)."""
+    return mask / jnp.sum(mask, axis=-1, keepdims=True)
+
+
 def init_sampler(clip_lengths: jax.Array, num_bins: int = 20) -> SamplerState:
     """Uniform weights over each clip's non-empty bins: (C,) lengths -> state of (C, K)."""
     lo, hi = bin_edges(clip_lengths, num_bins)
     mask = hi > lo
-    weights = mask / jnp.sum(mask, axis=-1, keepdims=True)
+    weights = _uniform(mask)
     zeros = jnp.zeros(mask.shape, jnp.float32)
     counts = jnp.zeros(mask.shape, jnp.int32)
     return SamplerState(weights.astype(jnp.float32), mask, zeros, zeros[:, 0], counts, counts)
@@ -159,8 +164,8 @@ def update(
 def start_probs(state: SamplerState, params: SamplerParams = DEFAULT_PARAMS) -> jax.Array:
     """Start-bin probabilities ``(1 − u)·weights + u·uniform`` over each clip's non-empty bins
     (``u = params.uniform_mix``): (C, K), rows sum to 1, empty bins 0."""
-    uniform = state.bin_mask / jnp.sum(state.bin_mask, axis=-1, keepdims=True)
-    return (1.0 - params.uniform_mix) * state.weights + params.uniform_mix * uniform
+    return ((1.0 - params.uniform_mix) * state.weights
+            + params.uniform_mix * _uniform(state.bin_mask))
 
 
 def sample(
