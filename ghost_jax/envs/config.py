@@ -23,6 +23,10 @@ class TrackingConfig:
       episode_seconds: time-out, s.
       future_steps: reference frames the actor sees, in control steps ahead (1 = next step).
       history: stacked proprioceptive frames in the actor observation (1 = current only).
+      proprio_buffer: proprioceptive frames the env keeps in ``info.history`` (newest first);
+        None: ``history``. The actor sees the first ``history`` of them, so a longer buffer
+        leaves the actor observation as it is and lets a student read more frames (the
+        student loop builds its env with ``with_buffer(StudentConfig.history)``).
       actor_anchor_pos: give the actor the reference anchor position (needs state estimation).
       domain_randomization: sample friction, masses, CoM and gains per episode; push the robot.
       refresh_kinematics: recompute body poses/velocities after the physics substeps so that
@@ -39,15 +43,32 @@ class TrackingConfig:
     episode_seconds: float = 10.0
     future_steps: tuple[int, ...] = (1, 2, 5)
     history: int = 1
+    proprio_buffer: int | None = None
     actor_anchor_pos: bool = True
     domain_randomization: bool = True
     refresh_kinematics: bool = True
     action_clip: float = 5.0
     reward_dt_scale: bool = True
 
+    def __post_init__(self) -> None:
+        if self.proprio_buffer is not None and self.proprio_buffer < self.history:
+            raise ValueError(f"proprio_buffer {self.proprio_buffer} < history {self.history}: "
+                             "the buffer must hold the actor's history frames")
+
     @property
     def episode_steps(self) -> int:
         return round(self.episode_seconds / self.control_dt)
+
+    @property
+    def buffer_frames(self) -> int:
+        """H_buf, the rows of ``info.history``: ``proprio_buffer`` or else ``history``."""
+        return self.history if self.proprio_buffer is None else self.proprio_buffer
+
+    def with_buffer(self, frames: int) -> TrackingConfig:
+        """This config with a proprio buffer of at least ``frames`` (the actor unchanged)."""
+        if frames <= self.buffer_frames:
+            return self
+        return dataclasses.replace(self, proprio_buffer=frames)
 
 
 @struct.dataclass

@@ -63,7 +63,7 @@ class TrackingInfo:
     time: jax.Array  # () float32
     step: jax.Array  # () int32, control steps since reset
     last_action: jax.Array  # (J,)
-    history: jax.Array  # (H, P) proprio frames, newest first
+    history: jax.Array  # (H_buf, P) proprio frames, newest first (cfg.buffer_frames)
     domain: DomainSample
     next_push: jax.Array  # () s until the next push
 
@@ -188,7 +188,7 @@ class TrackingEnv:
             time=jnp.float32(t),
             step=jnp.int32(0),
             last_action=jnp.zeros(self.num_joints),
-            history=jnp.tile(proprio, (self.cfg.history, 1)),
+            history=jnp.tile(proprio, (self.cfg.buffer_frames, 1)),
             domain=domain,
             next_push=self._push_interval(k_push, params),
         )
@@ -340,8 +340,8 @@ class TrackingEnv:
         noisy = O.add_noise(key, {**proprio, **reference}, params.obs_noise)
         history = O.push_history(info.history, O.flatten_proprio(noisy))
         actor_parts = dict(noisy)
-        if self.cfg.history > 1:
-            actor_parts.update(O.history_terms(history, self.num_joints))
+        if self.cfg.history > 1:  # the actor's H of the buffer's H_buf frames
+            actor_parts.update(O.history_terms(history[: self.cfg.history], self.num_joints))
         critic_parts = {**proprio, **reference}
         critic_parts.update(
             O.privileged_terms(robot, rel, anchor, foot_force, self.body_weight, info.domain)

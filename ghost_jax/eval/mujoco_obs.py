@@ -49,10 +49,10 @@ def make_observer(robot: str, cfg, actor_spec):
     """Jitted ``(observe, initial_history, evaluate)`` for one env layout.
 
     ``observe(lib, sensed, q0, clip, t, last_action, history, key, noise) -> (obs (A,),
-    history (H, P))`` is ``TrackingEnv._observe``'s actor half; ``initial_history(sensed, q0)``
-    the reset's history; ``evaluate(lib, sensed, clip, t, term) -> (metrics, causes (4,))``
-    the step's errors and terminations. Cached per (robot, TrackingConfig, ObsSpec), so runners
-    of one policy share the compiled functions.
+    history (H_buf, P))`` is ``TrackingEnv._observe``'s actor half; ``initial_history(sensed,
+    q0)`` the reset's history (``cfg.buffer_frames`` rows); ``evaluate(lib, sensed, clip, t,
+    term) -> (metrics, causes (4,))`` the step's errors and terminations. Cached per (robot,
+    TrackingConfig, ObsSpec), so runners of one policy share the compiled functions.
     """
     spec = load_robot(robot)
     ids = physics_ids(spec, spec.mj_model())
@@ -69,15 +69,15 @@ def make_observer(robot: str, cfg, actor_spec):
         noisy = O.add_noise(key, {**proprio, **reference}, noise)
         history = O.push_history(history, O.flatten_proprio(noisy))
         parts = dict(noisy)
-        if cfg.history > 1:
-            parts.update(O.history_terms(history, num_joints))
+        if cfg.history > 1:  # the actor's H of the buffer's H_buf frames
+            parts.update(O.history_terms(history[: cfg.history], num_joints))
         return actor_spec.concat(parts), history
 
     @jax.jit
     def initial_history(s, q0):
         robot = robot_kinematics(ids, s)
         proprio = O.flatten_proprio(O.proprio_terms(robot, q0, jnp.zeros(num_joints)))
-        return jnp.tile(proprio, (cfg.history, 1))
+        return jnp.tile(proprio, (cfg.buffer_frames, 1))
 
     @jax.jit
     def evaluate(lib, s, clip, t, term):
