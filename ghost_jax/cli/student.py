@@ -124,14 +124,14 @@ def run_eval_student(cmd: EvalStudent) -> int:
     if kind == "teacher":
         raise ValueError(f"{cmd.run_dir}: a teacher run: evaluate it with ghost-jax eval")
     run = loop.load_student_run(cmd.run_dir, cmd.motions, cmd.fps, log=_stderr)
-    result = evaluate.evaluate_student(run.env, run.dagger.act, run.params, run.latents,
-                                       cmd.noise)
+    result = evaluate.evaluate_student(run.env, run.dagger, run.params, run.proprio_norm,
+                                       run.latents, cmd.noise)
     result = write_eval(cmd.run_dir, result, run.iteration,
                         run.iteration * run.cfg.steps_per_iteration, noise=cmd.noise)
     sweep = None
     if cmd.noise_sweep:
-        sweep = evaluate.noise_sweep(run.env, run.dagger.act, run.params, run.latents,
-                                     cmd.sigmas)
+        sweep = evaluate.noise_sweep(run.env, run.dagger, run.params, run.proprio_norm,
+                                     run.latents, cmd.sigmas)
         sweep.update(run=str(cmd.run_dir), iteration=run.iteration)
         (cmd.run_dir / "noise_sweep.json").write_text(json.dumps(sweep, indent=1))
     if cmd.json:

@@ -5,9 +5,10 @@ observation is built by the env's own functions (``physics.robot_kinematics`` on
 fields, ``observations.proprio_terms / reference_terms / history_terms``, ``ObsSpec.concat``)
 in one jitted JAX function on the CPU; the POLICY runs in NumPy (``PolicyFile.policy()``).
 A student file (``StudentFile``) plays its student instead: the clips are encoded to latents
-once, and each step it acts on the latent at the reference's current frame, the proprio
-history the observation code keeps (the env's ``state.info.history``) and DDIM noise x_T from
-a NumPy generator seeded by ``(Perturbation.seed, clip)``.
+once, and each step it acts on the latent at the reference's current frame, the newest H
+frames of the proprio history the observation code keeps (the env's ``state.info.history``,
+kept ``StudentFile.tracking_config().buffer_frames`` long; the student normalises them with its
+statistics) and DDIM noise x_T from a NumPy generator seeded by ``(Perturbation.seed, clip)``.
 Resets follow ``TrackingEnv.reset_at`` without noise, steps follow ``TrackingEnv.step``
 (clip, ``ctrl = q0 + s·a`` held for ``control_dt / physics_dt`` substeps, kinematics refreshed,
 the env's termination rules). ``evaluate_mujoco`` returns the same per-clip and overall metrics
@@ -166,7 +167,8 @@ class MujocoRunner:
                   history: np.ndarray | None = None) -> None:
         """Put the robot at ``qpos`` (nq,), ``qvel`` (nv,) on ``clip`` at reference ``time``.
 
-        Kinematics are refreshed (``mj_forward``); ``history`` (H, P) defaults to the reset's.
+        Kinematics are refreshed (``mj_forward``); ``history`` (H_buf, P) defaults to the
+        reset's.
         The next ``observe`` builds the observation of this state.
         """
         self.clip, self.time, self.start_time, self.steps = int(clip), float(time), float(time), 0
@@ -226,12 +228,12 @@ class MujocoRunner:
 
     def student_act(self) -> np.ndarray:
         """The student's action (J,): latent (1, L) of the reference frame now (as
-        ``dagger.student_inputs``), proprio history (1, H·P), fresh x_T (1, J)."""
+        ``dagger.student_inputs``), the newest H proprio frames (1, H·P), fresh x_T (1, J)."""
         lib, c = self.lib, self.clip
         frame = np.clip(np.round(np.float32(self.time) * np.float32(lib.fps)), 0,
                         int(lib.clip_length[c]) - 1)
         latent = self.latents[int(lib.clip_start[c]) + int(frame)][None]
-        proprio = np.asarray(self.history, np.float32).reshape(1, -1)
+        proprio = np.asarray(self.history[: self.pf.proprio_history], np.float32).reshape(1, -1)
         noise = self.noise_rng.standard_normal((1, self.pf.action_size), np.float32)
         return np.asarray(self.student.act(latent, proprio, noise)[0], np.float64)
 

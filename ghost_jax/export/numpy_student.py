@@ -2,8 +2,12 @@
 
 The math mirrors ``ghost_jax.student`` (B batch, L latent, P proprio history, A action, W width):
 
-* condition: ``cond (B, C) = concat(LatentMLP(latent) (B, 64), proprio (B, P))``, the
-  ``LatentMLP`` a one-hidden-layer ELU MLP (``student_condition``);
+* proprio normalisation: the raw history becomes ``(proprio − mean) / std`` with the student's
+  running statistics (``"student/proprio_norm/mean"`` and ``".../std"``, (P,) each, as
+  ``dagger.normalize_proprio``); parameters without them (files from before proprio
+  normalisation, whose students saw raw proprio) get the identity;
+* condition: ``cond (B, C) = concat(LatentMLP(latent) (B, 64), normalised proprio (B, P))``,
+  the ``LatentMLP`` a one-hidden-layer ELU MLP (``student_condition``);
 * ``DiffusionStudent`` (``AdaLNDenoiser``, x0-prediction):
   ``y = TimestepEmbed(t) + cond_proj(cond)``, ``x = in_proj(x_t)``, per block
   ``x ← x + gate·fc_1(SiLU(fc_0(LN(x)·(1 + scale) + shift)))`` with
@@ -24,7 +28,7 @@ matmul (one (W, 3W) kernel at a time: one fused (W, 3·W·depth + 2·W) kernel w
 the CPU, its 3.7 MB falling out of cache and tripping OpenBLAS threading).
 
 Parameters arrive flat as ``flatten_params`` writes them, under ``"student/"``
-(``student_params(variables)``), e.g. ``"student/denoiser/block_0/adaln/kernel"``.
+(``student_params(variables, proprio_norm)``), e.g. ``"student/denoiser/block_0/adaln/kernel"``.
 """
 
 from __future__ import annotations
@@ -42,6 +46,7 @@ from ghost_jax.export.policy_file import flatten_params
 
 Array = np.ndarray
 PREFIX = "student"
+NORM = "proprio_norm"  # "student/proprio_norm/{mean,std}": the proprio running statistics
 MAX_PERIOD = 10000.0  # ghost_jax.student.denoiser.timestep_embedding
 _ELU, _SILU = ACTIVATIONS["elu"], ACTIVATIONS["silu"]
 
@@ -96,9 +101,18 @@ class StudentArch:
         return cls(action_dim=action_dim, **{**fields, **overrides})
 
 
-def student_params(variables: Mapping[str, Any]) -> dict[str, Array]:
-    """Flax variables ``{"params": ...}`` of a student -> flat ``"student/..."`` float32 arrays."""
-    return flatten_params({PREFIX: variables["params"]})
+def student_params(variables: Mapping[str, Any], proprio_norm: Any = None) -> dict[str, Array]:
+    """Flax variables ``{"params": ...}`` of a student -> flat ``"student/..."`` float32 arrays.
+
+    ``proprio_norm`` (anything with ``mean`` and ``std`` (P,), e.g. the running statistics
+    ``StudentState.proprio_norm``) adds ``"student/proprio_norm/mean"`` and ``".../std"``;
+    None leaves them out (identity normalisation).
+    """
+    tree = {PREFIX: variables["params"]}
+    if proprio_norm is not None:
+        tree[PREFIX] = {**tree[PREFIX], NORM: {"mean": np.asarray(proprio_norm.mean),
+                                               "std": np.asarray(proprio_norm.std)}}
+    return flatten_params(tree)
 
 
 def _num_hidden(tree: Mapping[str, Any]) -> int:
@@ -125,6 +139,8 @@ class NumpyStudent:
 
     Attributes:
       arch: the architecture.
+      proprio_mean, proprio_std: (P,) proprio statistics; the student sees
+        ``(proprio − mean) / std`` (None: raw proprio, the identity).
       latent_mlp: ``LatentMLP`` parameters (nested dict).
       head: MLP student only, the action MLP's parameters.
       in_proj, cond_proj, out: (kernel, bias) of ``in_proj`` (A, W), ``cond_proj`` (C, W),
@@ -139,6 +155,8 @@ class NumpyStudent:
 
     arch: StudentArch
     latent_mlp: dict[str, Any]
+    proprio_mean: Array | None = None
+    proprio_std: Array | None = None
     head: dict[str, Any] | None = None
     in_proj: tuple[Array, Array] | None = None
     cond_proj: tuple[Array, Array] | None = None
@@ -150,13 +168,16 @@ class NumpyStudent:
     timesteps: Array | None = None
 
     def condition(self, latent: Array, proprio: Array) -> Array:
-        """cond (B, C) = concat(LatentMLP(latent (B, L)), proprio (B, P))."""
+        """cond (B, C) = concat(LatentMLP(latent (B, L)), normalised raw proprio (B, P))."""
         p = self.latent_mlp
         embed = mlp(p, np.asarray(latent, np.float32), _num_hidden(p), _ELU, False)
-        return np.concatenate([embed, np.asarray(proprio, np.float32)], axis=-1)
+        proprio = np.asarray(proprio, np.float32)
+        if self.proprio_mean is not None:
+            proprio = (proprio - self.proprio_mean) / self.proprio_std
+        return np.concatenate([embed, proprio], axis=-1)
 
     def act(self, latent: Array, proprio: Array, noise: Array | None = None) -> Array:
-        """Action (B, A) from latent (B, L), proprio (B, P) and initial noise x_T (B, A).
+        """Action (B, A) from latent (B, L), raw proprio (B, P) and initial noise x_T (B, A).
 
         The diffusion student runs k DDIM steps (η = 0) from ``noise``; the MLP student
         ignores it.
@@ -211,14 +232,24 @@ def build_student(arch: StudentArch, params: Mapping[str, Array]) -> NumpyStuden
         raise ValueError(f"no '{PREFIX}/latent_mlp/...' and '{PREFIX}/{body}/...' parameters: "
                          f"not a {arch.kind} student")
     try:
+        common = dict(arch=arch, latent_mlp=tree["latent_mlp"]["mlp"], **_stats(tree.get(NORM)))
         if arch.kind == "mlp":
             _check("mlp/out/kernel", tree["mlp"]["out"]["kernel"].shape[-1:], (arch.action_dim,))
-            return NumpyStudent(arch=arch, latent_mlp=tree["latent_mlp"]["mlp"],
-                                head=tree["mlp"])
-        return NumpyStudent(arch=arch, latent_mlp=tree["latent_mlp"]["mlp"],
-                            **_denoiser_fields(arch, tree["denoiser"]))
+            return NumpyStudent(**common, head=tree["mlp"])
+        return NumpyStudent(**common, **_denoiser_fields(arch, tree["denoiser"]))
     except KeyError as err:
         raise ValueError(f"the student parameters lack {err}") from err
+
+
+def _stats(norm: Mapping[str, Array] | None) -> dict[str, Array]:
+    """``NumpyStudent``'s ``proprio_mean`` / ``proprio_std`` of ``{"mean", "std"}`` (None: none)."""
+    if norm is None:
+        return {}
+    mean, std = norm["mean"], norm["std"]
+    if mean.ndim != 1 or mean.shape != std.shape:
+        raise ValueError(f"proprio statistics of shapes {mean.shape} (mean) and {std.shape} "
+                         "(std): expected two (P,)")
+    return dict(proprio_mean=mean, proprio_std=std)
 
 
 def _denoiser_fields(arch: StudentArch, d: Mapping[str, Any]) -> dict[str, Any]:
@@ -255,5 +286,6 @@ def _denoiser_fields(arch: StudentArch, d: Mapping[str, Any]) -> dict[str, Any]:
     )
 
 
-__all__ = ["PREFIX", "NumpyStudent", "StudentArch", "build_student", "cosine_alphas_cumprod",
-           "ddim_coefficients", "ddim_timesteps", "student_params", "timestep_embedding"]
+__all__ = ["NORM", "PREFIX", "NumpyStudent", "StudentArch", "build_student",
+           "cosine_alphas_cumprod", "ddim_coefficients", "ddim_timesteps", "student_params",
+           "timestep_embedding"]

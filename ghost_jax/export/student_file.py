@@ -7,15 +7,19 @@ spec) plus
 
 * in ``meta``: ``"kind": "student"`` and a ``"student"`` section: ``arch``
   (``StudentArch`` fields), ``encoder`` (``MotionAE`` fields and the frame rate its latents
-  are made at), ``proprio`` (the history layout: H frames newest first, each frame the
-  ``terms`` ``[name, size]`` in order, P = Σ size) and ``latent_dim``;
-* ``student/...``: the student network (``numpy_student.student_params``);
+  are made at), ``proprio`` (the history layout: the student's H frames newest first, each
+  frame the ``terms`` ``[name, size]`` in order, P = Σ size) and ``latent_dim``;
+* ``student/...``: the student network and its proprio running statistics
+  ``student/proprio_norm/mean``, ``.../std`` (H·P,) (``numpy_student.student_params``; a file
+  without them, from before proprio normalisation, is played with the identity, as trained);
 * ``encoder/net/...``, ``encoder/stats/mean``, ``encoder/stats/std``: the whole MotionAE
   (encoder, decoder and its (F,) feature standardisation).
 
-A controller for it: encode the clip's per-frame windows to latents (N, L) once
-(``library_latents``), then each control step act on ``(latent at the reference's current
-frame, proprio history (H·P,), x_T ~ N(0, I) (A,))`` with ``StudentFile.student()``; the
+A controller for it: keep the newest H proprio frames (H may exceed the teacher's history:
+``StudentFile.tracking_config()`` is the teacher's env config with a buffer that long), encode
+the clip's per-frame windows to latents (N, L) once (``library_latents``), then each control
+step act on ``(latent at the reference's current frame, raw proprio history (H·P,),
+x_T ~ N(0, I) (A,))`` with ``StudentFile.student()``, which normalises the history itself; the
 action is used exactly as the teacher's. Loading and inference need only NumPy.
 """
 
@@ -54,12 +58,13 @@ class StudentFile(PolicyFile):
 
     Attributes (besides ``PolicyFile``'s; L latent, F motion features, W window):
       arch: the student's ``StudentArch``.
-      student_params: flat ``"student/..."`` network parameters.
+      student_params: flat ``"student/..."`` network parameters and proprio statistics.
       encoder: ``MotionAE`` fields (``num_features`` F, ``window`` W, ``latent_dim`` L,
         ``hidden``, ``activation``, ``name``) and ``fps``, the frame rate of its windows.
       encoder_params: flat MotionAE parameters, ``"net/encoder/params/hidden_0/kernel"``, ...,
         ``"stats/mean"`` and ``"stats/std"`` (F,).
-      proprio: ``{"history": H, "terms": [[name, size], ...]}``, one history frame's layout.
+      proprio: ``{"history": H, "terms": [[name, size], ...]}``: the student's H frames and
+        one frame's layout.
     """
 
     arch: StudentArch
@@ -73,12 +78,23 @@ class StudentFile(PolicyFile):
         return int(self.encoder["latent_dim"])
 
     @property
+    def proprio_history(self) -> int:
+        """H, the proprio frames the student reads (newest first)."""
+        return int(self.proprio["history"])
+
+    @property
     def proprio_size(self) -> int:
         """H·P, the flat proprio history the student reads."""
-        return int(self.proprio["history"]) * sum(int(s) for _, s in self.proprio["terms"])
+        return self.proprio_history * sum(int(s) for _, s in self.proprio["terms"])
+
+    def tracking_config(self):
+        """The env the student acted in: the teacher's ``TrackingConfig`` (same actor
+        observation) with a proprio buffer of at least H frames (imports JAX)."""
+        return super().tracking_config().with_buffer(self.proprio_history)
 
     def student(self) -> NumpyStudent:
-        """The NumPy student: ``act(latent (B, L), proprio (B, H·P), noise (B, A)) -> (B, A)``."""
+        """The NumPy student: ``act(latent (B, L), raw proprio (B, H·P), noise (B, A))`` -> (B, A),
+        normalising the proprio with the stored statistics."""
         return build_student(self.arch, self.student_params)
 
     def encode_windows(self, windows: np.ndarray) -> np.ndarray:
@@ -97,19 +113,24 @@ def policy_kind(pf: PolicyFile) -> str:
 
 
 def build_student_file(teacher: PolicyFile, arch: StudentArch, variables: Any, ae: Any,
-                       ae_params: Any, fps: float,
-                       source: dict[str, Any] | None = None) -> StudentFile:
+                       ae_params: Any, fps: float, source: dict[str, Any] | None = None, *,
+                       history: int, proprio_norm: Any = None) -> StudentFile:
     """A ``StudentFile`` from the teacher's ``PolicyFile`` and the JAX student and MotionAE.
 
     Args:
-      teacher: the teacher policy file (its env config gives the proprio history layout).
+      teacher: the teacher policy file (robot, env config, one proprio frame's layout).
       arch: the student's architecture; variables: its flax variables ``{"params": ...}``.
       ae, ae_params: the ``MotionAE`` and its ``MotionAEParams`` (net and feature stats).
       fps: frame rate of the library the AE encodes (the control rate).
       source: the student's provenance (the teacher's is kept under ``"teacher"``).
+      history: H, the proprio frames the student reads (``StudentConfig.history``).
+      proprio_norm: the student's proprio running statistics (``mean``, ``std`` (H·P,));
+        None: the identity (none written).
     """
     from ghost_jax.envs.observations import PROPRIO_TERMS, proprio_sizes
 
+    if history < 1:
+        raise ValueError(f"proprio history {history}: expected >= 1 frame")
     sizes = proprio_sizes(teacher.action_size)
     encoder = {**dataclasses.asdict(ae), "hidden": list(ae.hidden), "fps": float(fps)}
     flat_ae = flatten_params({"net": ae_params.net, "stats": {
@@ -117,9 +138,9 @@ def build_student_file(teacher: PolicyFile, arch: StudentArch, variables: Any, a
     base = {f.name: getattr(teacher, f.name) for f in dataclasses.fields(PolicyFile)}
     base["source"] = {"created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), **(source or {}),
                       "teacher": teacher.source}
-    return StudentFile(**base, arch=arch, student_params=student_params(variables),
+    return StudentFile(**base, arch=arch, student_params=student_params(variables, proprio_norm),
                        encoder=encoder, encoder_params=flat_ae,
-                       proprio={"history": int(teacher.env_config["history"]),
+                       proprio={"history": int(history),
                                 "terms": [[n, int(sizes[n])] for n in PROPRIO_TERMS]})
 
 
@@ -178,7 +199,11 @@ def _check_student(sf: StudentFile) -> None:
     a, lat = sf.action_size, sf.latent_dim
     if sf.arch.action_dim != a:
         raise ValueError(f"student acts on {sf.arch.action_dim} joints, the robot has {a}")
-    act = sf.student().act(np.zeros((1, lat)), np.zeros((1, sf.proprio_size)), np.zeros((1, a)))
+    student = sf.student()
+    if student.proprio_mean is not None and student.proprio_mean.shape != (sf.proprio_size,):
+        raise ValueError(f"proprio statistics of shape {student.proprio_mean.shape}, the history "
+                         f"has {sf.proprio_size} features")
+    act = student.act(np.zeros((1, lat)), np.zeros((1, sf.proprio_size)), np.zeros((1, a)))
     enc = sf.encoder
     z = sf.encode_windows(np.zeros((1, int(enc["window"]), int(enc["num_features"]))))
     if act.shape != (1, a) or z.shape != (1, lat):
@@ -232,7 +257,8 @@ def export_student(run_dir: str | os.PathLike, out_path: str | os.PathLike) -> S
               "teacher_run": run.cfg.teacher_run, "latent_run": run.cfg.latent_run,
               "motions": list(run.cfg.motions) or teacher.source.get("motions", [])}
     sf = build_student_file(teacher, arch, run.params, ae, ae_params, float(run.env.lib.fps),
-                            source)
+                            source, history=run.cfg.student.history,
+                            proprio_norm=run.proprio_norm)
     save_student_file(sf, out_path)
     return dataclasses.replace(sf, path=out_path)
 

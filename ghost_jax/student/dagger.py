@@ -1,11 +1,27 @@
 """DAgger distillation of the teacher into a student that never sees the explicit reference.
 
 The student acts from a motion latent (the conditioning encoder's output at the reference's
-current frame) and its proprioceptive history; every state it visits is labelled with the
-teacher's deterministic action, and it is trained on that data (RoboGhost: on each rollout
-only, 5 epochs × 4 minibatches). Early on the teacher can act instead with probability β
-(a linear β-mixture schedule). Diffusion students denoise actions with DDIM from per-env noise
-seeds kept in the state, so their actions are deterministic given the seed.
+current frame) and its proprioceptive history, the newest ``StudentConfig.history`` frames of
+the env's proprio buffer (RoboGhost: 15; the env keeps ``max(teacher history, student
+history)`` frames, the teacher's actor observation stacks only its own); every state it visits
+is labelled with the teacher's deterministic action, and it is trained on that data
+(RoboGhost: on each rollout only, 5 epochs × 4 minibatches). Early on the teacher can act
+instead with probability β (a linear β-mixture schedule). Diffusion students denoise actions
+with DDIM from per-env noise seeds kept in the state, so their actions are deterministic given
+the seed.
+
+Proprio normalisation: the student sees ``(proprio − mean) / std`` with brax's running
+statistics (``running_statistics``, as the teacher normalises its observations), kept in
+``StudentState.proprio_norm`` (checkpointed, exported). Each iteration updates them from the
+rollout's proprio *before* the SGD epochs and then trains on the rollout normalised with the
+updated statistics, so the parameters and the statistics saved together are the pair the
+parameters were fitted with (a DAgger label does not depend on the acting policy, so unlike PPO
+nothing asks for the rollout's own statistics); the next rollout acts with that pair. Without
+it joint velocities (std up to ~3) swamp gravity (~0.1). The latent is not normalised: the
+motion AE's KL term keeps its posterior means near unit scale (measured per dimension with the
+default AE: std 0.37–1.7, |mean| < 0.4 on the built-in clips; std 0.7–1.3 on one dance clip),
+it passes through its own ``LatentMLP`` first, and the latent-noise σ of the robustness sweep
+stays in the AE's units.
 
 ``make_dagger(cfg, env, teacher_policy)`` returns pure ``init`` / ``update`` / ``act``; latents
 (N_frames, L) in library order, the env and the teacher's parameters are arguments of every
@@ -22,6 +38,7 @@ from typing import Any, Literal
 import jax
 import jax.numpy as jnp
 import optax
+from brax.training.acme import running_statistics
 from flax import struct
 
 from ghost_jax.envs.tracking import EnvState, TrackingEnv
@@ -33,6 +50,7 @@ from ghost_jax.student.schedule import cosine_schedule
 
 # (teacher params pytree, raw actor obs (N, O)) -> deterministic action (N, A)
 TeacherPolicy = Callable[[Any, jax.Array], jax.Array]
+NormState = running_statistics.RunningStatisticsState
 
 
 @dataclasses.dataclass(frozen=True)
@@ -41,6 +59,10 @@ class StudentConfig:
 
     Attributes:
       kind: ``diffusion`` (AdaLN MLP denoiser, x0-prediction, DDIM) or ``mlp`` (baseline).
+      history: proprio frames the student reads, newest first (RoboGhost: 15); the env keeps
+        at least this many (``TrackingConfig.with_buffer``), the teacher's actor its own.
+      normalize_proprio: running mean/std normalisation of the proprio history (off: the
+        statistics stay the identity, mean 0 and std 1).
       width, depth: denoiser size (RoboGhost: 256 × 4; up to 16 layers).
       diffusion_steps: T of the cosine schedule; ddim_steps: k at inference (2).
       beta_start, beta_iterations: teacher acts with probability β, linearly 0 after that.
@@ -48,6 +70,8 @@ class StudentConfig:
     """
 
     kind: Literal["diffusion", "mlp"] = "diffusion"
+    history: int = 15
+    normalize_proprio: bool = True
     num_envs: int = 4096
     rollout_steps: int = 24
     num_epochs: int = 5
@@ -69,6 +93,7 @@ class StudentConfig:
 class StudentState:
     params: dict
     opt_state: optax.OptState
+    proprio_norm: NormState  # running statistics of the (H·P,) proprio history
     env_state: EnvState  # (N,) batched
     seeds: jax.Array  # (N, 2) per-env noise seeds of the DDIM sampler
     key: jax.Array
@@ -80,21 +105,48 @@ class Dagger:
     cfg: StudentConfig
     init: Callable
     update: Callable
-    act: Callable  # (params, latent (N, L), proprio (N, P), seeds (N, 2), step) -> (N, A)
+    # (params, proprio_norm, latent (N, L), raw proprio (N, H·P), seeds (N, 2), step) -> (N, A)
+    act: Callable
 
 
-def student_inputs(env: TrackingEnv, state: EnvState, latents: jax.Array) -> tuple:
-    """(latent (N, L), proprio (N, H·P)) of batched env states: no explicit reference.
+def student_inputs(env: TrackingEnv, state: EnvState, latents: jax.Array,
+                   history: int) -> tuple[jax.Array, jax.Array]:
+    """(latent (N, L), raw proprio (N, H·P)) of batched env states: no explicit reference.
 
     The latent is the one of the reference frame at the env's current time; proprio is the
-    env's proprioceptive history (gravity, gyro, joints, velocities, last action; newest first).
+    newest ``history`` = H frames of the env's proprioceptive buffer ``info.history``
+    (N, H_buf, P): gravity, gyro, joints, velocities, last action, newest frame first.
+
+    Raises:
+      ValueError: the env keeps fewer than H frames (build it with
+        ``TrackingConfig.with_buffer(H)``).
     """
     lib = env.lib
     frame = jnp.clip(jnp.round(state.info.time * lib.fps).astype(jnp.int32), 0,
                      lib.clip_length[state.info.clip] - 1)
     latent = latents[lib.clip_start[state.info.clip] + frame]
-    proprio = state.info.history.reshape(state.info.history.shape[0], -1)
-    return latent, proprio
+    buffer = state.info.history
+    if buffer.shape[-2] < history:
+        raise ValueError(f"the env keeps {buffer.shape[-2]} proprio frames, the student reads "
+                         f"{history}: build it with TrackingConfig.with_buffer({history})")
+    return latent, buffer[:, :history].reshape(buffer.shape[0], -1)
+
+
+def init_proprio_norm(size: int) -> NormState:
+    """Identity running statistics (mean 0, std 1, count 0) of (size,) proprio; strongly typed,
+    as a checkpoint restores them, so a resumed state matches the compiled update."""
+    norm = running_statistics.init_state(jnp.zeros(size))
+    return norm.replace(std_eps=jnp.float32(norm.std_eps))
+
+
+def update_proprio_norm(norm: NormState, proprio: jax.Array) -> NormState:
+    """``norm`` with a batch of raw proprio (M, H·P) added (Welford; brax's ``update``)."""
+    return running_statistics.update(norm, proprio)
+
+
+def normalize_proprio(norm: NormState, proprio: jax.Array) -> jax.Array:
+    """``(proprio − mean) / std`` of raw proprio (..., H·P), as every student path applies it."""
+    return running_statistics.normalize(proprio, norm)
 
 
 def make_dagger(cfg: StudentConfig, env: TrackingEnv, teacher_policy: TeacherPolicy) -> Dagger:
@@ -111,7 +163,9 @@ def make_dagger(cfg: StudentConfig, env: TrackingEnv, teacher_policy: TeacherPol
     v_step = jax.vmap(lambda e, s, a, p: e.step(s, a, p), in_axes=(None, 0, 0, None))
     from ghost_jax.envs.config import default_params
 
-    def act(params, latent, proprio, seeds, step):
+    def act(params, norm: NormState, latent, proprio, seeds, step):
+        """Actions (N, A) of raw proprio (N, H·P), normalised with ``norm`` here."""
+        proprio = normalize_proprio(norm, proprio)
         if cfg.kind == "mlp":
             return net.apply(params, latent, proprio)
 
@@ -128,16 +182,20 @@ def make_dagger(cfg: StudentConfig, env: TrackingEnv, teacher_policy: TeacherPol
         k_net, k_env, k_seed, k_state = jax.random.split(key, 4)
         params = default_params(env.lib.num_clips)
         env_state = v_reset(env, jax.random.split(k_env, cfg.num_envs), params)
-        latent, proprio = student_inputs(env, env_state, latents)
+        latent, proprio = student_inputs(env, env_state, latents, cfg.history)
         if cfg.kind == "mlp":
             net_params = net.init(k_net, latent[:1], proprio[:1])
         else:
             net_params = net.init(k_net, jnp.zeros((1, action_size)), jnp.zeros((1,), jnp.int32),
                                   latent[:1], proprio[:1])
-        return StudentState(net_params, optimizer.init(net_params), env_state,
-                            jax.random.split(k_seed, cfg.num_envs), k_state, jnp.int32(0))
+        norm = init_proprio_norm(proprio.shape[-1])
+        return StudentState(params=net_params, opt_state=optimizer.init(net_params),
+                            proprio_norm=norm, env_state=env_state,
+                            seeds=jax.random.split(k_seed, cfg.num_envs), key=k_state,
+                            iteration=jnp.int32(0))
 
     def loss_fn(net_params, key, latent, proprio, label):
+        """Distillation loss of a minibatch; ``proprio`` (B, H·P) already normalised."""
         if cfg.kind == "mlp":
             return mlp_student_loss(net_params, lambda p, c: net.apply(p, *c), (latent, proprio),
                                     label)
@@ -155,10 +213,10 @@ def make_dagger(cfg: StudentConfig, env: TrackingEnv, teacher_policy: TeacherPol
         def one_step(carry, key):
             env_state, t = carry
             k_mix, k_noise = jax.random.split(key)
-            latent, proprio = student_inputs(env, env_state, latents)
+            latent, proprio = student_inputs(env, env_state, latents, cfg.history)
             latent = latent + cfg.latent_noise * jax.random.normal(k_noise, latent.shape)
             label = teacher_policy(teacher, env_state.obs.actor)
-            student = act(state.params, latent, proprio, state.seeds,
+            student = act(state.params, state.proprio_norm, latent, proprio, state.seeds,
                           state.iteration * cfg.rollout_steps + t)
             use_teacher = jax.random.uniform(k_mix, (cfg.num_envs, 1)) < beta
             nxt = v_step(env, env_state, jnp.where(use_teacher, label, student), env_params)
@@ -172,6 +230,11 @@ def make_dagger(cfg: StudentConfig, env: TrackingEnv, teacher_policy: TeacherPol
                                             jax.random.split(k_roll, cfg.rollout_steps))
         flat = {k: data[k].reshape(-1, *data[k].shape[2:]) for k in ("latent", "proprio",
                                                                        "label")}
+        # Statistics first, then SGD on the rollout normalised with them (module docstring).
+        norm = state.proprio_norm
+        if cfg.normalize_proprio:
+            norm = update_proprio_norm(norm, flat["proprio"])
+        flat["proprio"] = normalize_proprio(norm, flat["proprio"])
 
         def epoch(carry, k):
             params, opt_state = carry
@@ -201,7 +264,8 @@ def make_dagger(cfg: StudentConfig, env: TrackingEnv, teacher_policy: TeacherPol
             "train/reward": jnp.mean(data["reward"]),
             "episode/failure_rate": jnp.sum(data["termination"]) / jnp.maximum(done.sum(), 1.0),
         }
-        new = StudentState(params, opt_state, env_state, state.seeds, key, state.iteration + 1)
+        new = state.replace(params=params, opt_state=opt_state, proprio_norm=norm,
+                            env_state=env_state, key=key, iteration=state.iteration + 1)
         return new, metrics
 
     def update(state: StudentState, env: TrackingEnv, latents: jax.Array, teacher: Any):

@@ -2,12 +2,17 @@
 
 A student run directory holds ``config.json`` (``kind: student``, the ``StudentConfig``, the
 teacher and latent run directories as absolute paths, motions, budget), ``checkpoints/``
-(orbax: student parameters, optimiser state, per-env DDIM seeds, key and iteration; env
-states are not kept, a resumed run starts from fresh resets), ``metrics.csv``, TensorBoard
-event files (``tb/``) and, after evaluation, ``eval.json`` / ``noise_sweep.json``.
+(orbax: student parameters, optimiser state, proprio running statistics, per-env DDIM seeds,
+key and iteration; env states are not kept, a resumed run starts from fresh resets),
+``metrics.csv``, TensorBoard event files (``tb/``) and, after evaluation, ``eval.json`` /
+``noise_sweep.json``.
 
-The env is the teacher run's (its ``TrackingConfig``, so the teacher's actor observation and the
-student's proprio history match; its motions unless ``motions`` is given). Latents are encoded
+The env is the teacher run's (its ``TrackingConfig``, so the teacher's actor observation is the
+one it was trained on; its motions unless ``motions`` is given), with a proprio buffer of
+``max(teacher history, StudentConfig.history)`` frames (``TrackingConfig.with_buffer``).
+Runs from before ``StudentConfig.history`` and proprio normalisation load as they were
+trained: their config reads the teacher's history and ``normalize_proprio=False``, and a
+checkpoint without statistics gets the identity (mean 0, std 1). Latents are encoded
 once per library with the latent run's autoencoder, so a student can be trained or evaluated
 on clips the autoencoder never saw, as long as the feature layout (joints, tracked bodies,
 frame rate) is the same. Parameters that turn non-finite stop the run without being saved.
@@ -37,7 +42,14 @@ from ghost_jax.runs import (
     restore_newest,
     run_kind,
 )
-from ghost_jax.student.dagger import Dagger, StudentConfig, StudentState, make_dagger
+from ghost_jax.student.dagger import (
+    Dagger,
+    NormState,
+    StudentConfig,
+    StudentState,
+    init_proprio_norm,
+    make_dagger,
+)
 from ghost_jax.teacher.loop import RunConfig, build_env, load_run, run_config_from_dict
 
 KIND = "student"
@@ -81,13 +93,14 @@ class StudentRunConfig:
 class StudentRun:
     """A trained student, loaded for acting (``load_student_run``).
 
-    ``dagger.act`` is usable; ``dagger.update`` is not (no teacher is loaded).
-    ``latents`` (N_frames, L) are those of ``env.lib``, in library order.
+    ``dagger.act(params, proprio_norm, ...)`` is usable; ``dagger.update`` is not (no teacher
+    is loaded). ``latents`` (N_frames, L) are those of ``env.lib``, in library order.
     """
 
     cfg: StudentRunConfig
     dagger: Dagger
     params: dict
+    proprio_norm: NormState
     iteration: int
     env: TrackingEnv
     latents: jax.Array
@@ -99,8 +112,9 @@ def check_config(cfg: StudentRunConfig) -> None:
     if s.kind not in ("diffusion", "mlp"):
         raise ValueError(f"student kind {s.kind!r}: expected diffusion or mlp")
     samples = s.num_envs * s.rollout_steps
-    if min(s.num_envs, s.rollout_steps, s.num_minibatches, s.num_epochs) < 1:
-        raise ValueError("num_envs, rollout_steps, num_epochs and num_minibatches must be >= 1")
+    if min(s.num_envs, s.rollout_steps, s.num_minibatches, s.num_epochs, s.history) < 1:
+        raise ValueError("num_envs, rollout_steps, num_epochs, num_minibatches and history "
+                         "must be >= 1")
     if samples % s.num_minibatches:
         raise ValueError(f"num_envs x rollout_steps = {samples} samples do not split into "
                          f"{s.num_minibatches} minibatches")
@@ -114,7 +128,13 @@ def config_to_dict(cfg: StudentRunConfig) -> dict:
 
 
 def config_from_dict(d: dict) -> StudentRunConfig:
+    """The ``config.json`` dict back; a run from before ``history`` / ``normalize_proprio``
+    gets what it was trained with: the teacher run's history and no normalisation."""
     s = dict(d["student"], mlp_hidden=tuple(d["student"]["mlp_hidden"]))
+    if "history" not in s:
+        teacher = run_config_from_dict(expect_kind(Path(d["teacher_run"]), "teacher"))
+        s["history"] = teacher.env.history
+    s.setdefault("normalize_proprio", False)
     rest = {k: v for k, v in d.items() if k not in ("kind", "student")}
     return StudentRunConfig(student=StudentConfig(**s), **{**rest,
                                                            "motions": tuple(rest["motions"])})
@@ -128,13 +148,16 @@ def student_env(
     cfg: StudentRunConfig, teacher_cfg: RunConfig, motions: tuple[str, ...] = (),
     fps: float | None = None, log: Log = print,
 ) -> tuple[TrackingEnv, jax.Array]:
-    """The env (teacher run's task, ``motions`` or the run's or the teacher's clips) and its
-    latents (N_frames, L), after checking that the latent run fits its feature layout."""
+    """The env (teacher run's task with a proprio buffer of at least the student's history;
+    ``motions`` or the run's or the teacher's clips) and its latents (N_frames, L), after
+    checking that the latent run fits its feature layout."""
     latent_cfg = expect_kind(Path(cfg.latent_run), "latent")
     if latent_cfg["robot"] != teacher_cfg.robot:
         raise ValueError(f"{cfg.latent_run}: latent run for robot {latent_cfg['robot']!r}, "
                          f"the teacher run is for {teacher_cfg.robot!r}")
     motions, fps = (motions, fps) if motions else (cfg.motions, cfg.motion_fps)
+    teacher_cfg = dataclasses.replace(teacher_cfg,
+                                      env=teacher_cfg.env.with_buffer(cfg.student.history))
     if motions:
         env = build_env(dataclasses.replace(teacher_cfg, motion_fps=fps), motions)
     else:
@@ -148,16 +171,37 @@ def student_env(
 
 def _saved(state: StudentState) -> dict:
     """What a checkpoint keeps (env states are re-sampled on resume)."""
-    return {"params": state.params, "opt_state": state.opt_state, "seeds": state.seeds,
-            "key": state.key, "iteration": state.iteration}
+    return {"params": state.params, "opt_state": state.opt_state,
+            "proprio_norm": state.proprio_norm, "seeds": state.seeds, "key": state.key,
+            "iteration": state.iteration}
+
+
+def _checkpoint_keys(ckpt_dir: Path) -> set[str] | None:
+    """Top-level keys of the newest checkpoint in ``ckpt_dir`` (None if there is none)."""
+    if not Path(ckpt_dir).is_dir():
+        return None
+    with ocp.CheckpointManager(Path(ckpt_dir).resolve(),
+                               item_handlers=ocp.StandardCheckpointHandler()) as mgr:
+        step = mgr.latest_step()
+        return None if step is None else set(mgr.item_metadata(step).keys())
 
 
 def restore_latest(ckpt_dir: Path, template: StudentState) -> dict | None:
     """The newest checkpoint's ``_saved`` dict, shaped like ``template`` (None if none).
 
-    ``template`` may be abstract (``jax.eval_shape`` of ``dagger.init``).
+    ``template`` may be abstract (``jax.eval_shape`` of ``dagger.init``). A checkpoint from
+    before proprio normalisation (no ``proprio_norm``) restores with identity statistics: its
+    student was trained on raw proprio.
     """
-    return restore_newest(ckpt_dir, _saved(template))
+    tree = _saved(template)
+    keys = _checkpoint_keys(ckpt_dir)
+    if keys is None:
+        return None
+    if "proprio_norm" in keys:
+        return restore_newest(ckpt_dir, tree)
+    size = template.proprio_norm.mean.shape[-1]
+    restored = restore_newest(ckpt_dir, {k: v for k, v in tree.items() if k != "proprio_norm"})
+    return {**restored, "proprio_norm": init_proprio_norm(size)}
 
 
 def _no_teacher(params: object, obs: jax.Array) -> jax.Array:
@@ -177,7 +221,8 @@ def load_student_run(
     if saved is None:
         raise FileNotFoundError(f"{run_dir}: no checkpoint to evaluate")
     return StudentRun(cfg=cfg, dagger=dagger, params=saved["params"],
-                      iteration=int(saved["iteration"]), env=env, latents=latents)
+                      proprio_norm=saved["proprio_norm"], iteration=int(saved["iteration"]),
+                      env=env, latents=latents)
 
 
 def _check_out_dir(run_dir: Path, resume: bool) -> None:

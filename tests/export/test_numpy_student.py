@@ -1,8 +1,9 @@
 """NumPy student: schedule numbers, parity with the JAX DAgger ``act`` (diffusion k = 1, 2, 4 and
-MLP), validation, and inference without JAX.
+MLP), proprio normalisation, validation, and inference without JAX.
 
 Students are small (W = 32, depth 2) with random parameters everywhere (the zero-initialised
-adaLN and output layers too, which would otherwise hide modulation bugs). The JAX side is
+adaLN and output layers too, which would otherwise hide modulation bugs) and random proprio
+statistics (both sides get the raw proprio and normalise it). The JAX side is
 ``make_dagger(...).act``, the function the student is trained and evaluated with; it reads only
 ``env.action_size`` when built, so a stand-in env is enough and nothing simulates.
 """
@@ -29,7 +30,7 @@ from ghost_jax.export.numpy_student import (
     timestep_embedding,
 )
 from ghost_jax.student import denoiser, sampler
-from ghost_jax.student.dagger import StudentConfig, make_dagger
+from ghost_jax.student.dagger import StudentConfig, init_proprio_norm, make_dagger
 from ghost_jax.student.denoiser import DiffusionStudent
 from ghost_jax.student.mlp_student import MLPStudent
 from ghost_jax.student.schedule import cosine_schedule
@@ -51,8 +52,16 @@ def _random_variables(net, *inputs, seed: int = 0) -> dict:
     return jax.tree.map(draw, shapes)
 
 
+def _norm(seed: int = 0):
+    """Proprio running statistics (P,) with a random mean and std."""
+    rng = np.random.default_rng(seed)
+    return init_proprio_norm(P).replace(
+        mean=jnp.asarray(rng.normal(size=P), jnp.float32),
+        std=jnp.asarray(rng.uniform(0.3, 3.0, P), jnp.float32))
+
+
 def _student(cfg: StudentConfig):
-    """(JAX variables, NumPy student) of the student ``cfg`` describes."""
+    """(JAX variables, proprio statistics, NumPy student) of the student ``cfg`` describes."""
     lat, pro = jnp.zeros((1, L)), jnp.zeros((1, P))
     if cfg.kind == "mlp":
         variables = _random_variables(MLPStudent(A, hidden=cfg.mlp_hidden), lat, pro)
@@ -60,7 +69,9 @@ def _student(cfg: StudentConfig):
         net = DiffusionStudent(A, width=cfg.width, depth=cfg.depth)
         variables = _random_variables(net, jnp.zeros((1, A)), jnp.zeros((1,), jnp.int32), lat,
                                       pro)
-    return variables, build_student(StudentArch.from_config(cfg, A), student_params(variables))
+    norm = _norm()
+    arch = StudentArch.from_config(cfg, A)
+    return variables, norm, build_student(arch, student_params(variables, norm))
 
 
 def _inputs(seed: int = 1):
@@ -98,11 +109,11 @@ def test_ddim_coefficients_match_jax_steps():
 @pytest.mark.parametrize("k", [1, 2, 4])
 def test_diffusion_student_matches_dagger_act(k):
     cfg = StudentConfig(ddim_steps=k, **SMALL)
-    variables, student = _student(cfg)
+    variables, norm, student = _student(cfg)
     latent, proprio, seeds = _inputs()
     step = 11
     act = make_dagger(cfg, types.SimpleNamespace(action_size=A), None).act
-    want = np.asarray(jax.jit(act)(variables, latent, proprio, seeds, step))
+    want = np.asarray(jax.jit(act)(variables, norm, latent, proprio, seeds, step))
     noise = _dagger_noise(seeds, step)
     got = student.act(latent, proprio, noise)
     assert got.shape == (B, A) and got.dtype == np.float32
@@ -115,18 +126,25 @@ def test_diffusion_student_matches_dagger_act(k):
 
 def test_mlp_student_matches_dagger_act():
     cfg = StudentConfig(kind="mlp", **SMALL)
-    variables, student = _student(cfg)
+    variables, norm, student = _student(cfg)
     latent, proprio, seeds = _inputs(2)
     act = make_dagger(cfg, types.SimpleNamespace(action_size=A), None).act
-    want = np.asarray(jax.jit(act)(variables, latent, proprio, seeds, 0))
+    want = np.asarray(jax.jit(act)(variables, norm, latent, proprio, seeds, 0))
     assert float(np.std(want)) > 0.1
     np.testing.assert_allclose(student.act(latent, proprio), want, atol=1e-5, rtol=1e-5)
+    # Parameters without statistics (files from before normalisation): raw proprio, as the
+    # JAX student with identity statistics.
+    raw = build_student(StudentArch.from_config(cfg, A), student_params(variables))
+    assert raw.proprio_mean is None
+    np.testing.assert_allclose(raw.act(latent, proprio), np.asarray(jax.jit(act)(
+        variables, init_proprio_norm(P), latent, proprio, seeds, 0)), atol=1e-5, rtol=1e-5)
+    assert not np.allclose(raw.act(latent, proprio), want, atol=1e-3)  # the stats matter
 
 
 def test_mismatched_config_raises():
     cfg = StudentConfig(**SMALL)
-    variables, _ = _student(cfg)
-    flat = student_params(variables)
+    variables, norm, _ = _student(cfg)
+    flat = student_params(variables, norm)
     for bad in (dict(width=64), dict(depth=3), dict(action_dim=A + 1), dict(kind="mlp")):
         arch = StudentArch.from_config(cfg, bad.pop("action_dim", A), **bad)
         with pytest.raises(ValueError):
@@ -136,14 +154,17 @@ def test_mismatched_config_raises():
         build_student(StudentArch.from_config(cfg, A), missing)
     with pytest.raises(ValueError, match="noise"):
         build_student(StudentArch.from_config(cfg, A), flat).act(*_inputs()[:2])
+    bad_norm = {**flat, "student/proprio_norm/std": flat["student/proprio_norm/std"][:-1]}
+    with pytest.raises(ValueError, match="proprio statistics"):
+        build_student(StudentArch.from_config(cfg, A), bad_norm)
 
 
 def test_inference_needs_no_jax(tmp_path):
     cfg = StudentConfig(ddim_steps=2, **SMALL)
-    variables, student = _student(cfg)
+    variables, norm, student = _student(cfg)
     latent, proprio, _ = _inputs()
     noise = np.ones((B, A), np.float32)
-    np.savez(tmp_path / "s.npz", **student_params(variables))
+    np.savez(tmp_path / "s.npz", **student_params(variables, norm))
     np.save(tmp_path / "want.npy", student.act(latent, proprio, noise))
     code = (
         "import sys, numpy as np\n"

@@ -1,10 +1,11 @@
 """Student files: round trip, parity of the stored student and encoder with JAX, CPU MuJoCo
 playback and evaluation (API and CLI), and clear errors for bad files.
 
-The student (W = 32, depth 1), the MotionAE (L = 8, W = 4, hidden 32) and the teacher actor
-are random (shapes from ``jax.eval_shape``: nothing trains), and the file is written by
-``build_student_file`` / ``save_student_file``, the functions ``export_student`` ends with.
-History 2, so the proprio history has two frames.
+The student (W = 32, depth 1), the MotionAE (L = 8, W = 4, hidden 32), the student's proprio
+statistics and the teacher actor are random (shapes from ``jax.eval_shape``: nothing trains),
+and the file is written by ``build_student_file`` / ``save_student_file``, the functions
+``export_student`` ends with. The teacher's history is 2 frames, the student's 3, so playback
+keeps a 3-frame proprio buffer of which the teacher's actor observation stacks 2.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ from ghost_jax.conditioning.motion_ae import (
 )
 from ghost_jax.envs import observations as O
 from ghost_jax.envs.config import TrackingConfig
-from ghost_jax.eval.mujoco_sim import evaluate_mujoco
+from ghost_jax.eval.mujoco_sim import MujocoRunner, evaluate_mujoco
 from ghost_jax.export import (
     PolicyFileError,
     StudentFile,
@@ -53,12 +54,14 @@ from ghost_jax.motion.library import build_library, load_clips
 from ghost_jax.nets import NetworkConfig, make_actor_critic
 from ghost_jax.robots import load_robot
 from ghost_jax.student import loop
-from ghost_jax.student.dagger import StudentConfig, make_dagger
+from ghost_jax.student.dagger import StudentConfig, init_proprio_norm, make_dagger
 from ghost_jax.student.denoiser import DiffusionStudent
 from ghost_jax.teacher import loop as teacher_loop
 from ghost_jax.teacher.train import TeacherConfig
 
-STUDENT = StudentConfig(kind="diffusion", width=32, depth=1, diffusion_steps=10, ddim_steps=2)
+STUDENT = StudentConfig(kind="diffusion", history=3, width=32, depth=1, diffusion_steps=10,
+                        ddim_steps=2)
+TEACHER_H = 2
 SUMMARY_KEYS = {"success", "steps", "e_mpjpe", "e_mpkpe", "e_mpkpe_local", "e_vel"}
 
 
@@ -70,10 +73,11 @@ def _random(shapes, rng: np.random.Generator, scale: float = 0.1):
 
 @pytest.fixture(scope="module")
 def parts():
-    """(teacher PolicyFile, student variables, ae, ae params, library of a short 'stand')."""
+    """(teacher PolicyFile, student variables, ae, ae params, library of a short 'stand',
+    the clip, the student's proprio statistics)."""
     spec = load_robot("g1")
     rng = np.random.default_rng(0)
-    env_cfg = TrackingConfig(history=2, future_steps=(1,))
+    env_cfg = TrackingConfig(history=TEACHER_H, future_steps=(1,))
     actor_spec = O.actor_spec(env_cfg, spec.num_joints)
     net_cfg = NetworkConfig(kind="mlp", actor_hidden=(16,), critic_hidden=(8,))
     network = make_actor_critic(net_cfg, actor_spec.size, 8, spec.num_joints)
@@ -81,7 +85,7 @@ def parts():
         network.init, jax.random.PRNGKey(0)), rng), spec, env_cfg, actor_spec,
         source={"motions": ["builtin"]})
     a = spec.num_joints
-    p = env_cfg.history * sum(O.proprio_sizes(a).values())
+    p = STUDENT.history * sum(O.proprio_sizes(a).values())
     ae = MotionAE(num_features=num_motion_features(a, len(spec.tracked_bodies)), window=4,
                   latent_dim=8, hidden=(32,))
     ae_net = _random(jax.eval_shape(ae.init, jax.random.PRNGKey(0)).net, rng)
@@ -95,14 +99,18 @@ def parts():
     short = dataclasses.replace(clip, root_pos=clip.root_pos[:25],
                                 root_quat=clip.root_quat[:25], joint_pos=clip.joint_pos[:25])
     lib = build_library([short], spec)
-    return teacher, variables, ae, MotionAEParams(net=ae_net, stats=stats), lib, short
+    norm = init_proprio_norm(p).replace(
+        mean=jnp.asarray(0.1 * rng.normal(size=p), jnp.float32),
+        std=jnp.asarray(rng.uniform(0.5, 2.0, p), jnp.float32))
+    return teacher, variables, ae, MotionAEParams(net=ae_net, stats=stats), lib, short, norm
 
 
 @pytest.fixture(scope="module")
 def student_path(parts, tmp_path_factory):
-    teacher, variables, ae, ae_params, lib, _ = parts
+    teacher, variables, ae, ae_params, lib, _, norm = parts
     sf = build_student_file(teacher, StudentArch.from_config(STUDENT, teacher.action_size),
-                            variables, ae, ae_params, lib.fps, {"motions": ["stand"]})
+                            variables, ae, ae_params, lib.fps, {"motions": ["stand"]},
+                            history=STUDENT.history, proprio_norm=norm)
     return save_student_file(sf, tmp_path_factory.mktemp("student") / "student.npz"), sf
 
 
@@ -111,7 +119,9 @@ def test_round_trip(student_path):
     loaded = load_student_file(path)
     assert isinstance(loaded, StudentFile) and policy_kind(loaded) == "student"
     assert loaded.arch == sf.arch and loaded.encoder == json.loads(json.dumps(sf.encoder))
-    assert loaded.proprio == sf.proprio and loaded.proprio_size == 2 * (6 + 3 * sf.action_size)
+    assert loaded.proprio == sf.proprio and loaded.proprio_history == STUDENT.history
+    assert loaded.proprio_size == STUDENT.history * (6 + 3 * sf.action_size)
+    assert {"student/proprio_norm/mean", "student/proprio_norm/std"} <= set(loaded.student_params)
     for mine, theirs in ((loaded.student_params, sf.student_params),
                          (loaded.encoder_params, sf.encoder_params), (loaded.params, sf.params)):
         assert mine.keys() == theirs.keys()
@@ -125,10 +135,14 @@ def test_round_trip(student_path):
     # The same file is a valid teacher policy file (the teacher's actor and robot facts).
     teacher = load_policy_file(path)
     assert policy_kind(teacher) == "teacher" and teacher.network == sf.network
+    # The teacher's env config; the student's keeps a buffer of the student's 3 frames.
+    assert teacher.tracking_config() == TrackingConfig(history=TEACHER_H, future_steps=(1,))
+    assert loaded.tracking_config() == TrackingConfig(history=TEACHER_H, future_steps=(1,),
+                                                      proprio_buffer=STUDENT.history)
 
 
 def test_numpy_student_and_encoder_match_jax(parts, student_path):
-    _, variables, ae, ae_params, lib, _ = parts
+    _, variables, ae, ae_params, lib, _, norm = parts
     sf = load_student_file(student_path[0])
     a, b = sf.action_size, 3
     rng = np.random.default_rng(1)
@@ -136,7 +150,7 @@ def test_numpy_student_and_encoder_match_jax(parts, student_path):
     proprio = rng.normal(size=(b, sf.proprio_size)).astype(np.float32)
     seeds, step = jax.random.split(jax.random.PRNGKey(2), b), 7
     dagger = make_dagger(STUDENT, types.SimpleNamespace(action_size=a), None)
-    want = jax.jit(dagger.act, static_argnums=4)(variables, latent, proprio, seeds, step)
+    want = jax.jit(dagger.act, static_argnums=5)(variables, norm, latent, proprio, seeds, step)
     noise = jax.vmap(lambda s: jax.random.normal(jax.random.fold_in(s, step), (a,)))(seeds)
     got = sf.student().act(latent, proprio, np.asarray(noise))
     np.testing.assert_allclose(got, np.asarray(want), atol=1e-5, rtol=1e-5)
@@ -147,6 +161,19 @@ def test_numpy_student_and_encoder_match_jax(parts, student_path):
 def test_mujoco_playback(student_path, parts):
     path = student_path[0]
     lib = parts[4]
+    # The runner keeps the student's 3 frames; the teacher's actor observation stacks 2.
+    sf = load_student_file(path)
+    runner = MujocoRunner(sf, lib)
+    frame = 6 + 3 * sf.action_size
+    assert runner.cfg.buffer_frames == STUDENT.history
+    assert runner.obs.shape == (O.actor_spec(load_policy_file(path).tracking_config(),
+                                             sf.action_size).size,)
+    for _ in range(3):
+        runner.step()
+    history = np.asarray(runner.history)
+    assert history.shape == (STUDENT.history, frame)
+    np.testing.assert_array_equal(runner.actor_spec.split(runner.obs)["joint_pos"],
+                                  history[:TEACHER_H, 6:6 + sf.action_size].reshape(-1))
     result = evaluate_mujoco(path, lib, max_steps=20)
     assert result["kind"] == "student" and result["sim"] == "mujoco"
     assert set(result["overall"]) >= SUMMARY_KEYS - {"steps"}
@@ -192,6 +219,43 @@ def test_bad_student_files(student_path, parts, tmp_path):
         np.savez(f, meta=np.array(json.dumps(meta)), **arrays)
     with pytest.raises(PolicyFileError, match="lacks"):
         load_student_file(tmp_path / "nosection.npz")
+    with np.load(path) as z:
+        arrays = {k: z[k] for k in z.files}
+    meta = json.loads(str(arrays.pop("meta")[()]))
+    arrays["student/proprio_norm/mean"] = arrays["student/proprio_norm/mean"][:-1]
+    arrays["student/proprio_norm/std"] = arrays["student/proprio_norm/std"][:-1]
+    for k in ("mean", "std"):
+        meta["arrays"][f"student/proprio_norm/{k}"] = [arrays[f"student/proprio_norm/{k}"].size]
+    with open(tmp_path / "badnorm.npz", "wb") as f:
+        np.savez(f, meta=np.array(json.dumps(meta)), **arrays)
+    with pytest.raises(PolicyFileError, match="proprio statistics of shape"):
+        load_student_file(tmp_path / "badnorm.npz")
+
+
+def test_student_file_without_statistics(student_path, parts, tmp_path):
+    """A file from before proprio normalisation loads and acts on raw proprio (the identity),
+    as its student was trained."""
+    path, sf = student_path
+    variables = parts[1]
+    with np.load(path) as z:
+        arrays = {k: z[k] for k in z.files if not k.startswith("student/proprio_norm/")}
+    meta = json.loads(str(arrays.pop("meta")[()]))
+    meta["arrays"] = {k: v for k, v in meta["arrays"].items() if k in arrays}
+    with open(tmp_path / "old.npz", "wb") as f:
+        np.savez(f, meta=np.array(json.dumps(meta)), **arrays)
+    old = load_student_file(tmp_path / "old.npz").student()
+    assert old.proprio_mean is None
+    rng = np.random.default_rng(4)
+    latent = rng.normal(size=(2, sf.latent_dim)).astype(np.float32)
+    proprio = rng.normal(size=(2, sf.proprio_size)).astype(np.float32)
+    seeds = jax.random.split(jax.random.PRNGKey(5), 2)
+    act = make_dagger(STUDENT, types.SimpleNamespace(action_size=sf.action_size), None).act
+    want = jax.jit(act, static_argnums=5)(variables, init_proprio_norm(sf.proprio_size), latent,
+                                          proprio, seeds, 3)
+    noise = jax.vmap(lambda s: jax.random.normal(jax.random.fold_in(s, 3),
+                                                 (sf.action_size,)))(seeds)
+    np.testing.assert_allclose(old.act(latent, proprio, np.asarray(noise)), np.asarray(want),
+                               atol=1e-5, rtol=1e-5)
 
 
 def _save_checkpoint(ckpt_dir, step: int, tree) -> None:
@@ -200,10 +264,38 @@ def _save_checkpoint(ckpt_dir, step: int, tree) -> None:
         mgr.wait_until_finished()
 
 
+def _student_run(run_dir, student: StudentConfig, t_cfg, lib, rng, *, legacy: bool) -> dict:
+    """A student run directory as ``train_student`` writes it, its checkpoint (iteration 5)
+    random; ``legacy``: as written before ``history`` and proprio statistics existed. Returns
+    the saved tree."""
+    run_dir.mkdir()
+    s_cfg = loop.StudentRunConfig(student=student, teacher_run=str(run_dir.parent / "teacher"),
+                                  latent_run=str(run_dir.parent / "latent"))
+    config = loop.config_to_dict(s_cfg)
+    if legacy:
+        for k in ("history", "normalize_proprio"):
+            del config["student"][k]
+    (run_dir / "config.json").write_text(json.dumps(config))
+    env = teacher_loop.build_env(dataclasses.replace(t_cfg,
+                                                     env=t_cfg.env.with_buffer(student.history)))
+    dagger = make_dagger(student, env, None)
+    shapes = jax.eval_shape(dagger.init, jax.random.PRNGKey(0), env,
+                            jnp.zeros((lib.frames.joint_pos.shape[0], 8)))
+    saved = jax.tree.map(lambda x: (rng.normal(size=x.shape) * 0.1).astype(x.dtype)
+                         if jnp.issubdtype(x.dtype, jnp.floating) else np.zeros(x.shape, x.dtype),
+                         loop._saved(shapes))
+    if legacy:
+        del saved["proprio_norm"]
+    _save_checkpoint(run_dir / "checkpoints", 5, {**saved, "iteration": np.int32(5)})
+    return saved
+
+
 def test_export_student_run(parts, tmp_path, capsys):
     """Teacher, latent and student run directories as their loops write them (checkpoints of
-    random values: nothing trains or compiles an env), exported by ``ghost-jax export``."""
-    teacher_pf, _, ae, ae_params, lib, short = parts
+    random values: nothing trains or compiles an env), exported by ``ghost-jax export``; and a
+    student run from before proprio statistics, exported as it was trained (the teacher's
+    history, identity statistics)."""
+    teacher_pf, _, ae, ae_params, lib, short, _ = parts
     spec = load_robot("g1")
     motion = str(save_canonical(short, tmp_path / "stand_short.npz", spec))
     rng = np.random.default_rng(3)
@@ -211,7 +303,7 @@ def test_export_student_run(parts, tmp_path, capsys):
         teacher=TeacherConfig(num_envs=2, network=NetworkConfig(
             kind="mlp", actor_hidden=(16,), critic_hidden=(8,))),
         env=teacher_pf.tracking_config(), motions=(motion,))
-    for name in ("teacher", "latent", "student"):
+    for name in ("teacher", "latent"):
         (tmp_path / name).mkdir()
     (tmp_path / "teacher" / "config.json").write_text(
         json.dumps(teacher_loop.run_config_to_dict(t_cfg)))
@@ -223,25 +315,29 @@ def test_export_student_run(parts, tmp_path, capsys):
         latent_config_dict(LatentRunConfig(latent_dim=8, window=4, hidden=(32,),
                                            motions=(motion,)), ae, lib)))
     (tmp_path / "latent" / "params.msgpack").write_bytes(serialization.to_bytes(ae_params))
-    s_cfg = loop.StudentRunConfig(student=dataclasses.replace(STUDENT, num_envs=2),
-                                  teacher_run=str(tmp_path / "teacher"),
-                                  latent_run=str(tmp_path / "latent"))
-    (tmp_path / "student" / "config.json").write_text(json.dumps(loop.config_to_dict(s_cfg)))
-    env = teacher_loop.build_env(t_cfg)
-    dagger = make_dagger(s_cfg.student, env, None)
-    shapes = jax.eval_shape(dagger.init, jax.random.PRNGKey(0), env,
-                            jnp.zeros((lib.frames.joint_pos.shape[0], 8)))
-    saved = jax.tree.map(lambda x: (rng.normal(size=x.shape) * 0.1).astype(x.dtype)
-                         if jnp.issubdtype(x.dtype, jnp.floating) else np.zeros(x.shape, x.dtype),
-                         loop._saved(shapes))
-    _save_checkpoint(tmp_path / "student" / "checkpoints", 5, {**saved, "iteration": np.int32(5)})
+    student = dataclasses.replace(STUDENT, num_envs=2)
+    saved = _student_run(tmp_path / "student", student, t_cfg, lib, rng, legacy=False)
     assert main(["export", str(tmp_path / "student")]) == 0
     assert "diffusion student" in capsys.readouterr().out
     sf = load_student_file(tmp_path / "student" / "student.npz")
     assert sf.source["iteration"] == 5 and sf.source["teacher"]["iteration"] == 3
-    want = flatten_params({"student": saved["params"]["params"]})
+    assert sf.proprio_history == STUDENT.history
+    want = flatten_params({"student": {**saved["params"]["params"], "proprio_norm": {
+        "mean": saved["proprio_norm"].mean, "std": saved["proprio_norm"].std}}})
     assert sf.student_params.keys() == want.keys()
     for k, v in want.items():
         np.testing.assert_array_equal(sf.student_params[k], v, err_msg=k)
     np.testing.assert_array_equal(sf.params["actor/out/kernel"],
                                   teacher_pf.params["actor/out/kernel"])
+    # The legacy run: its config reads the teacher's history, its checkpoint has no statistics.
+    old = dataclasses.replace(student, history=TEACHER_H)
+    saved = _student_run(tmp_path / "old", old, t_cfg, lib, rng, legacy=True)
+    run = loop.load_student_run(tmp_path / "old", log=lambda _: None)
+    assert run.cfg.student.history == TEACHER_H and not run.cfg.student.normalize_proprio
+    assert main(["export", str(tmp_path / "old")]) == 0
+    sf = load_student_file(tmp_path / "old" / "student.npz")
+    assert sf.proprio_history == TEACHER_H
+    np.testing.assert_array_equal(sf.student_params["student/proprio_norm/mean"], 0.0)
+    np.testing.assert_array_equal(sf.student_params["student/proprio_norm/std"], 1.0)
+    np.testing.assert_array_equal(sf.student_params["student/denoiser/in_proj/kernel"],
+                                  saved["params"]["params"]["denoiser"]["in_proj"]["kernel"])

@@ -1,26 +1,40 @@
-"""A 2-iteration DAgger run on the built-in motions, for both students; determinism of DDIM."""
+"""A 2-iteration DAgger run on the built-in motions, for both students; determinism of DDIM;
+the student's own proprio history and its running normalisation."""
 
 from __future__ import annotations
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from ghost_jax.conditioning import MotionAE, encode_library, motion_features
+from ghost_jax.envs import observations as O
 from ghost_jax.envs.config import TrackingConfig
 from ghost_jax.envs.tracking import make_tracking_env
 from ghost_jax.motion.builtin import builtin_clips
 from ghost_jax.motion.library import build_library
 from ghost_jax.nets.actor_critic import NetworkConfig, make_actor_critic
 from ghost_jax.robots import load_robot
-from ghost_jax.student.dagger import StudentConfig, make_dagger, student_inputs
+from ghost_jax.student.dagger import (
+    StudentConfig,
+    init_proprio_norm,
+    make_dagger,
+    normalize_proprio,
+    student_inputs,
+    update_proprio_norm,
+)
+
+TEACHER_H, STUDENT_H = 3, 5
 
 
 @pytest.fixture(scope="module")
 def setup():
+    """The teacher's env (history 3) with the buffer the student loop gives it (5 frames)."""
     spec = load_robot("g1")
     lib = build_library(builtin_clips(spec)[:2], spec)
-    env = make_tracking_env(spec, lib, TrackingConfig(history=3, future_steps=(1,)))
+    teacher_cfg = TrackingConfig(history=TEACHER_H, future_steps=(1,))
+    env = make_tracking_env(spec, lib, teacher_cfg.with_buffer(STUDENT_H))
     features = motion_features(lib)
     ae = MotionAE(num_features=features.shape[-1], latent_dim=16, hidden=(32,))
     latents = encode_library(ae, ae.init(jax.random.PRNGKey(0)), lib)
@@ -31,13 +45,15 @@ def setup():
     def teacher_policy(params, obs):
         return teacher.actor_apply(params, obs)[0]
 
-    return env, latents, teacher_policy, t_params
+    return env, latents, teacher_policy, t_params, O.actor_spec(teacher_cfg, spec.num_joints)
 
 
-@pytest.mark.parametrize("kind", ["diffusion", pytest.param("mlp", marks=pytest.mark.slow)])
-def test_two_dagger_iterations(setup, kind):
-    env, latents, teacher_policy, t_params = setup
-    cfg = StudentConfig(kind=kind, num_envs=4, rollout_steps=4, num_epochs=1, num_minibatches=2,
+@pytest.mark.parametrize(("kind", "normalize"), [
+    ("diffusion", True), pytest.param("mlp", False, marks=pytest.mark.slow)])
+def test_two_dagger_iterations(setup, kind, normalize):
+    env, latents, teacher_policy, t_params, teacher_spec = setup
+    cfg = StudentConfig(kind=kind, history=STUDENT_H, normalize_proprio=normalize, num_envs=4,
+                        rollout_steps=4, num_epochs=1, num_minibatches=2,
                         iterations_per_update=2, width=32, depth=2, mlp_hidden=(32,),
                         beta_start=0.5, beta_iterations=2)
     dagger = make_dagger(cfg, env, teacher_policy)
@@ -47,14 +63,60 @@ def test_two_dagger_iterations(setup, kind):
     for name in ("student/loss", "student/action_mse", "train/reward"):
         assert np.all(np.isfinite(np.asarray(metrics[name]))), name
     np.testing.assert_allclose(np.asarray(metrics["student/beta"]), [0.5, 0.25])
-    # The student sees a latent and its proprioceptive history, never the explicit reference.
-    latent, proprio = student_inputs(env, state.env_state, latents)
+    # The student sees a latent and its own 5-frame proprio history, never the explicit
+    # reference; the teacher's actor observation keeps its 3-frame layout.
+    frame = 6 + 3 * env.action_size
+    latent, proprio = student_inputs(env, state.env_state, latents, cfg.history)
     assert latent.shape == (4, 16)
-    assert proprio.shape == (4, 3 * (6 + 3 * env.action_size))
+    assert proprio.shape == (4, STUDENT_H * frame)
+    assert env.actor_spec == teacher_spec
+    assert state.env_state.obs.actor.shape == (4, teacher_spec.size)
+    buffer = np.asarray(state.env_state.info.history)  # (N, 5, P), newest first
+    assert buffer.shape == (4, STUDENT_H, frame)
+    np.testing.assert_array_equal(np.asarray(proprio), buffer.reshape(4, -1))
+    joint_pos = slice(6, 6 + env.action_size)  # the actor stacks the newest 3 frames only
+    np.testing.assert_array_equal(
+        np.asarray(teacher_spec.split(state.env_state.obs.actor)["joint_pos"]),
+        buffer[:, :TEACHER_H, joint_pos].reshape(4, -1))
+    with pytest.raises(ValueError, match="keeps 5 proprio frames, the student reads 6"):
+        student_inputs(env, state.env_state, latents, STUDENT_H + 1)
+    # Two rollouts of 4 envs x 4 steps went into the statistics, which act applies; with
+    # normalisation off they stay the identity.
+    norm = state.proprio_norm
+    assert norm.mean.shape == (STUDENT_H * frame,)
+    if normalize:
+        assert int(norm.count.lo) == 2 * 4 * 4
+        assert float(jnp.max(norm.std)) > 1.5 * float(jnp.min(norm.std))
+    else:
+        assert int(norm.count.lo) == 0
+        np.testing.assert_array_equal(np.asarray(norm.mean), 0.0)
+        np.testing.assert_array_equal(np.asarray(norm.std), 1.0)
+    a1 = dagger.act(state.params, norm, latent, proprio, state.seeds, 7)
+    identity = init_proprio_norm(proprio.shape[-1])
+    np.testing.assert_allclose(np.asarray(a1), np.asarray(dagger.act(
+        state.params, identity, latent, (proprio - norm.mean) / norm.std, state.seeds, 7)),
+        atol=1e-6)
     # Same seeds, same step: the same actions.
-    a1 = dagger.act(state.params, latent, proprio, state.seeds, 7)
-    a2 = dagger.act(state.params, latent, proprio, state.seeds, 7)
+    a2 = dagger.act(state.params, norm, latent, proprio, state.seeds, 7)
     np.testing.assert_array_equal(np.asarray(a1), np.asarray(a2))
     if kind == "diffusion":  # another step draws other noise: other actions
-        a3 = dagger.act(state.params, latent, proprio, state.seeds, 8)
+        a3 = dagger.act(state.params, norm, latent, proprio, state.seeds, 8)
         assert not np.allclose(np.asarray(a1), np.asarray(a3))
+
+
+def test_proprio_statistics_by_hand():
+    """Two batches in: the running mean and (population) std of all rows, as NumPy gives."""
+    rng = np.random.default_rng(0)
+    scale = np.array([0.1, 1.0, 3.0], np.float32)  # gravity-, position-, velocity-like
+    a = (rng.normal(size=(64, 3)) * scale + [0.0, 0.5, -1.0]).astype(np.float32)
+    b = (rng.normal(size=(32, 3)) * scale * 2).astype(np.float32)
+    norm = init_proprio_norm(3)
+    np.testing.assert_array_equal(np.asarray(normalize_proprio(norm, a)), a)  # identity first
+    norm = update_proprio_norm(update_proprio_norm(norm, jnp.asarray(a)), jnp.asarray(b))
+    both = np.concatenate([a, b])
+    assert int(norm.count.lo) == 96
+    np.testing.assert_allclose(np.asarray(norm.mean), both.mean(0), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(norm.std), both.std(0), rtol=1e-4)
+    z = np.asarray(normalize_proprio(norm, jnp.asarray(both)))
+    np.testing.assert_allclose(z.mean(0), 0.0, atol=1e-5)
+    np.testing.assert_allclose(z.std(0), 1.0, rtol=1e-4)

@@ -1,7 +1,8 @@
 """Student loop end to end on the CPU: teacher run + latent run -> student, resume, evaluation.
 
 Two short clips (written as motion files, so ``--motions`` is exercised) keep the evaluation
-rollouts short; every network is 32 wide. The runs are shared by the module.
+rollouts short; every network is 32 wide, the student reads 3 proprio frames (the teacher 1).
+The runs are shared by the module.
 
 The interrupted and the resumed student run are ``ghost-jax train student`` processes, as a
 user would start them. Besides testing the CLI, this lets the resumed run load the compiled
@@ -86,9 +87,9 @@ def runs(tmp_path_factory):
 
 def _cfg(root) -> loop.StudentRunConfig:
     """The student the CLI calls below train (for the API's error checks)."""
-    student = StudentConfig(kind="diffusion", num_envs=4, rollout_steps=2, num_epochs=1,
-                            num_minibatches=2, iterations_per_update=1, width=32, depth=1,
-                            diffusion_steps=10, ddim_steps=2)
+    student = StudentConfig(kind="diffusion", history=3, num_envs=4, rollout_steps=2,
+                            num_epochs=1, num_minibatches=2, iterations_per_update=1, width=32,
+                            depth=1, diffusion_steps=10, ddim_steps=2)
     return loop.StudentRunConfig(student=student, teacher_run=str(root / "teacher"),
                                  latent_run=str(root / "latent"), total_steps=16)
 
@@ -99,7 +100,8 @@ def _train_cli(root, *extra: str) -> str:
             str(root / "latent"), "--out", str(root / "student"), "--num-envs", "4",
             "--rollout-steps", "2", "--num-epochs", "1", "--num-minibatches", "2",
             "--iterations-per-update", "1", "--width", "32", "--depth", "1",
-            "--diffusion-steps", "10", "--steps", "16", "--checkpoint-every", "1",
+            "--diffusion-steps", "10", "--history", "3", "--steps", "16",
+            "--checkpoint-every", "1",
             "--beta-start", "0.5", "--beta-iterations", "2", "--no-evaluate", *extra]
     cache = jax.config.jax_compilation_cache_dir
     env = dict(os.environ, JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="1",
@@ -125,12 +127,25 @@ def test_train_interrupt_resume(student_run):
     assert "resumed from iteration 1" in resumed  # 16 steps / 8 per iteration: 2 in all
     config = json.loads((run / "config.json").read_text())
     assert config["kind"] == "student" and config["student"]["num_envs"] == 4
+    assert config["student"]["history"] == 3 and config["student"]["normalize_proprio"]
     rows = list(csv.DictReader((run / "metrics.csv").open()))
     assert [int(float(r["iteration"])) for r in rows] == [1, 2]
     assert [float(r["student/beta"]) for r in rows] == [0.5, 0.25]  # the schedule continued
     assert all(np.isfinite(float(r["student/loss"])) for r in rows)
     assert {p.name for p in (run / "checkpoints").iterdir()} >= {"1", "2"}
     assert any((run / "tb").iterdir())
+    # The proprio statistics are checkpointed and continue on resume: 8 samples (4 envs x 2
+    # steps) per iteration, 16 after the resumed second one (not 8 from fresh statistics).
+    with ocp.CheckpointManager((run / "checkpoints").resolve(),
+                               item_handlers=ocp.StandardCheckpointHandler()) as mgr:
+        norms = [mgr.restore(step)["proprio_norm"] for step in (1, 2)]
+    frame = 6 + 3 * 29
+    assert [int(n["count"]["lo"]) for n in norms] == [8, 16]
+    assert norms[0]["mean"].shape == (3 * frame,)
+    assert not np.allclose(norms[0]["mean"], norms[1]["mean"])
+    loaded = loop.load_student_run(run, log=_quiet)
+    np.testing.assert_array_equal(np.asarray(loaded.proprio_norm.mean), norms[1]["mean"])
+    np.testing.assert_array_equal(np.asarray(loaded.proprio_norm.std), norms[1]["std"])
 
 
 def test_eval_and_noise_sweep(student_run, capsys):
@@ -174,6 +189,9 @@ def test_bad_inputs(runs, student_run, tmp_path, capsys):
     with pytest.raises(ValueError, match="minibatches"):
         loop.check_config(dataclasses.replace(
             cfg, student=dataclasses.replace(cfg.student, num_minibatches=3)))
+    with pytest.raises(ValueError, match="history"):
+        loop.check_config(dataclasses.replace(
+            cfg, student=dataclasses.replace(cfg.student, history=0)))
     assert not (tmp_path / "s").exists()  # nothing written on bad input
     # The CLI turns each into one line on stderr and exit code 2.
     assert main(["train", "student", "--teacher", str(tmp_path / "no"), "--latent",
