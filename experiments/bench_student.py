@@ -2,11 +2,12 @@
 
 The student is ``StudentConfig``'s (``--width`` / ``--depth`` default to its 256 × 4), on the
 real G1 inputs: action A = ``env.action_size``, latent L = ``MotionAE``'s default latent_dim,
-proprio P = the env's history × one proprio frame (``ghost_jax.student.dagger.student_inputs``),
-the env built as ``ghost-jax train teacher`` builds it by default
-(``experiments.bench_ppo.build_env``). Its weights are the flax init plus N(0, 0.02²) on every
-leaf (so the zero-initialised adaLN and output layers are not trivially 0 and the NumPy-vs-JAX
-check, ``max_abs_diff_vs_jax``, means something). Rows:
+proprio P = ``StudentConfig.history`` × one proprio frame
+(``ghost_jax.student.dagger.student_inputs``), the env built as ``ghost-jax train teacher``
+builds it by default (``experiments.bench_ppo.build_env``). Its weights are the flax init plus
+N(0, 0.02²) on every leaf (so the zero-initialised adaLN and output layers are not trivially 0
+and the NumPy-vs-JAX check, ``max_abs_diff_vs_jax``, means something), and its proprio
+statistics random (mean N(0, 0.1²), std U(0.5, 2)): both sides normalise the raw proprio. Rows:
 
 * batch 1 on the CPU, ``impl="numpy"``: ``ghost_jax.export.numpy_student``, x_T drawn from a
   NumPy ``Generator`` inside the timed call;
@@ -108,8 +109,9 @@ def g1_setup(width: int, depth: int) -> Setup:
     env = build_env()
     frame = sum(proprio_sizes(env.num_joints).values())
     latent = MotionAE.__dataclass_fields__["latent_dim"].default
+    cfg = StudentConfig(width=width, depth=depth)
     return Setup(env=env, action=env.action_size, latent=int(latent),
-                 proprio=env.cfg.history * frame, cfg=StudentConfig(width=width, depth=depth))
+                 proprio=cfg.history * frame, cfg=cfg)
 
 
 def student_variables(setup: Setup, kind: str, seed: int) -> dict:
@@ -131,6 +133,16 @@ def student_variables(setup: Setup, kind: str, seed: int) -> dict:
                                      for x, k in zip(leaves, keys, strict=True)])
 
 
+def proprio_norm(setup: Setup, seed: int):
+    """Random proprio running statistics (P,): mean N(0, 0.1²), std U(0.5, 2)."""
+    from ghost_jax.student.dagger import init_proprio_norm
+
+    rng = np.random.default_rng(seed)
+    return init_proprio_norm(setup.proprio).replace(
+        mean=jnp.asarray(0.1 * rng.standard_normal(setup.proprio), jnp.float32),
+        std=jnp.asarray(rng.uniform(0.5, 2.0, setup.proprio), jnp.float32))
+
+
 def random_inputs(setup: Setup, batch: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
     """(latent (batch, L), proprio (batch, P)) float32 standard normals."""
     rng = np.random.default_rng(seed)
@@ -147,7 +159,9 @@ def bench_student(setup: Setup, kind: str, ddim_steps: int | None, variables: di
 
     cfg = dataclasses.replace(setup.cfg, kind=kind, ddim_steps=ddim_steps or setup.cfg.ddim_steps)
     act = make_dagger(cfg, setup.env, teacher_policy=None).act  # act never calls the teacher
-    student = build_student(StudentArch.from_config(cfg, setup.action), student_params(variables))
+    norm = proprio_norm(setup, args.seed)
+    student = build_student(StudentArch.from_config(cfg, setup.action),
+                            student_params(variables, norm))
     base = {"student": kind, "ddim_steps": ddim_steps, "width": cfg.width, "depth": cfg.depth}
     rows = []
 
@@ -163,12 +177,13 @@ def bench_student(setup: Setup, kind: str, ddim_steps: int | None, variables: di
         with jax.default_device(device):
             lat, pro = random_inputs(setup, batch, seed)
             params = jax.device_put(variables, device)
+            norm_d = jax.device_put(norm, device)
             seeds = jax.device_put(jax.random.split(jax.random.PRNGKey(seed), batch), device)
             if batch > 1:
                 lat, pro = jax.device_put(lat, device), jax.device_put(pro, device)
             t0 = time.perf_counter()
-            fn = jax.jit(act).lower(params, lat, pro, seeds, np.int32(0)).compile()
-            return fn, (params, lat, pro, seeds), time.perf_counter() - t0
+            fn = jax.jit(act).lower(params, norm_d, lat, pro, seeds, np.int32(0)).compile()
+            return fn, (params, norm_d, lat, pro, seeds), time.perf_counter() - t0
 
     # batch 1, CPU: NumPy, then jitted JAX (host arrays in, NumPy action out)
     cpu = jax.devices("cpu")[0]
@@ -177,17 +192,18 @@ def bench_student(setup: Setup, kind: str, ddim_steps: int | None, variables: di
     stats = time_calls(lambda i: student.act(
         lat1, pro1, rng.standard_normal((1, setup.action), dtype=np.float32)), args.calls,
         args.warmup)
-    fn, (params, _, _, seeds), compile_s = compiled(cpu, 1, args.seed)
-    want = np.asarray(fn(params, lat1, pro1, seeds, np.int32(3)))
+    fn, (params, norm_d, _, _, seeds), compile_s = compiled(cpu, 1, args.seed)
+    want = np.asarray(fn(params, norm_d, lat1, pro1, seeds, np.int32(3)))
     noise = np.asarray(jax.random.normal(jax.random.fold_in(seeds[0], 3), (setup.action,)))
     diff = float(np.abs(student.act(lat1, pro1, noise[None]) - want).max())
     row(1, "cpu", "numpy", cpu_model(), stats, max_abs_diff_vs_jax=diff)
-    stats = time_calls(lambda i: np.asarray(fn(params, lat1, pro1, seeds, np.int32(i))),
+    stats = time_calls(lambda i: np.asarray(fn(params, norm_d, lat1, pro1, seeds, np.int32(i))),
                        args.jax_calls, args.warmup)
     row(1, "cpu", "jax_jit", cpu_model(), stats, compile_s=compile_s)
     if batch_device is not None:  # batch N on the accelerator, inputs resident there
-        fn, (params, lat, pro, seeds), compile_s = compiled(batch_device, args.batch, args.seed)
-        stats = time_calls(lambda i: jax.block_until_ready(fn(params, lat, pro, seeds,
+        fn, (params, norm_d, lat, pro, seeds), compile_s = compiled(batch_device, args.batch,
+                                                                     args.seed)
+        stats = time_calls(lambda i: jax.block_until_ready(fn(params, norm_d, lat, pro, seeds,
                                                               np.int32(i))),
                            args.batch_calls, args.batch_warmup)
         kind_ = cpu_model() if batch_device.platform == "cpu" else batch_device.device_kind

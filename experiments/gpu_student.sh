@@ -12,7 +12,10 @@
 # (put it in .data/); this call returns the latent and student runs (config, metrics, newest
 # checkpoint) as $OUT/student_runs.tgz. LOCAL=1 runs it here (CPU) as a smoke test, with
 # NUM_ENVS small. STUDENT_FLAGS: more `ghost-jax train student` flags, word-split (e.g.
-# "--learning-rate 3e-4 --beta-start 0.5 --beta-iterations 20").
+# "--learning-rate 3e-4 --beta-start 0.5 --beta-iterations 20 --history 15"). A student run
+# made before StudentConfig.history and proprio normalisation resumes as it was trained (the
+# teacher's history, raw proprio): leave its student_runs.tgz out for a fresh 15-frame,
+# normalised student.
 set -uo pipefail
 source experiments/device_setup.sh  # LOCAL=1: a smoke run here (CPU, installed venv)
 OUT="${OUT:-$PWD/experiments/results}"
