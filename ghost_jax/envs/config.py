@@ -150,7 +150,8 @@ class TrackingParams:
 
     ``start_clip_probs`` (C,) and ``start_bin_probs`` (C, K) are the start-state distribution:
     a reset draws a clip, then one of K equal time bins of it, then a uniform time inside. The
-    teacher's adaptive sampler rewrites them between iterations; ``uniform_start`` builds them.
+    teacher's adaptive sampler rewrites them between iterations; ``default_params`` makes them
+    uniform.
     ``obs_noise`` maps actor observation term names to a uniform noise half-width.
     """
 

@@ -1,6 +1,7 @@
 """PPO-teacher building blocks: causal adaptive start-frame sampling and CaT constraints.
 
-``adaptive_sampling`` is exported as a module (``adaptive_sampling.update``/``.sample``).
+``adaptive_sampling`` is exported as a module (``adaptive_sampling.update``, ``.start_probs``;
+the env draws the start from those probabilities: ``TrackingEnv.sample_start``).
 """
 
 from ghost_jax.teacher import adaptive_sampling

@@ -5,9 +5,10 @@ Each clip ``c`` of length ``L_c`` frames is cut into ``K`` bins; bin ``k`` cover
 bins (uniform at start). When an episode fails in bin ``k``, the bins that *led* to the failure
 are made likelier starts: bins ``k, k−1, …, k−s`` (``s = horizon − 1``, clipped at 0, never
 wrapping) get ``+p·γ^u`` (``u`` = bins back), then every reachable bin is floored and each clip
-renormalised. At reset, a bin is drawn from its clip's start distribution
-(``start_probs``: the weights mixed with a uniform share, as BeyondMimic does) and the start
-frame uniformly inside it.
+renormalised. At reset the env (``TrackingEnv.sample_start``) draws a clip from ``clip_probs``,
+a bin from its clip's start distribution (``start_probs``: the weights mixed with a uniform
+share, as BeyondMimic does) and the start time uniformly inside it; this module only makes the
+probabilities.
 
 Failures of one batch are added together before a single renormalisation. Clips shorter than
 ``K`` frames have empty bins; those are masked out (weight 0) and never drawn.
@@ -168,32 +169,6 @@ def start_probs(state: SamplerState, params: SamplerParams = DEFAULT_PARAMS) -> 
             + params.uniform_mix * _uniform(state.bin_mask))
 
 
-def sample(
-    key: jax.Array, state: SamplerState, clip_ids: jax.Array, clip_lengths: jax.Array,
-    params: SamplerParams = DEFAULT_PARAMS,
-) -> jax.Array:
-    """Start frames for ``clip_ids`` (N,): bin ~ Cat(start_probs[clip]), frame ~ U(bin).
-
-    Args:
-      key: PRNG key.
-      state: sampler state (C, K).
-      clip_ids: (N,) clip of each env.
-      clip_lengths: (C,) frames per clip (the same lengths the state was built from; pass
-        ``L − margin`` to keep starts away from the clip end).
-
-    Returns:
-      (N,) int32 start frames, each inside its drawn bin and in ``[0, L_clip)``.
-    """
-    key_bin, key_frame = jax.random.split(key)
-    num_bins = state.weights.shape[-1]
-    logits = jnp.log(start_probs(state, params)[clip_ids])  # empty bins: −inf, never drawn
-    k = jax.random.categorical(key_bin, logits, axis=-1)
-    lo, hi = bin_edges(clip_lengths[clip_ids], num_bins)  # (N, K)
-    lo_k = jnp.take_along_axis(lo, k[:, None], axis=-1)[:, 0]
-    hi_k = jnp.take_along_axis(hi, k[:, None], axis=-1)[:, 0]
-    return jax.random.randint(key_frame, k.shape, lo_k, jnp.maximum(hi_k, lo_k + 1))
-
-
 def clip_probs(state: SamplerState, params: SamplerParams = DEFAULT_PARAMS) -> jax.Array:
     """Which clip to draw: ``(1 − α)·uniform + α·failure_rate/Σ failure_rate`` (C,).
 
@@ -204,13 +179,6 @@ def clip_probs(state: SamplerState, params: SamplerParams = DEFAULT_PARAMS) -> j
     total = jnp.sum(state.clip_failures)
     by_failure = jnp.where(total > 0, state.clip_failures / jnp.maximum(total, 1e-12), uniform)
     return (1.0 - params.clip_fail_mix) * uniform + params.clip_fail_mix * by_failure
-
-
-def sample_clips(
-    key: jax.Array, state: SamplerState, num: int, params: SamplerParams = DEFAULT_PARAMS
-) -> jax.Array:
-    """(num,) int32 clip ids drawn from ``clip_probs``."""
-    return jax.random.categorical(key, jnp.log(clip_probs(state, params)), shape=(num,))
 
 
 def sampler_metrics(state: SamplerState) -> dict[str, jax.Array]:

@@ -11,8 +11,6 @@ from ghost_jax.teacher.adaptive_sampling import (
     bin_edges,
     clip_probs,
     frame_to_bin,
-    sample,
-    sample_clips,
     sampler_metrics,
     start_probs,
     update,
@@ -21,7 +19,6 @@ from ghost_jax.teacher.adaptive_sampling import (
 HAND = SamplerParams(increment=0.1, decay=0.5, horizon=3)
 NO_MIX = SamplerParams(uniform_mix=0.0)  # draw from the causal weights alone
 update_jit = jax.jit(update)
-sample_jit = jax.jit(sample)
 clip_probs_jit = jax.jit(clip_probs)
 metrics_jit = jax.jit(sampler_metrics)
 
@@ -87,33 +84,6 @@ def test_bin_edges__cover_each_clip_and_match_frame_to_bin():
     assert np.all((lo[clip, k] <= frames) & (frames < hi[clip, k]))
 
 
-def test_sample__frames_inside_drawn_bin_and_clip():
-    lengths = jnp.array([50, 7, 3])
-    state = init_sampler(lengths, 5)
-    one_hot = jnp.zeros((3, 5)).at[0, 3].set(1.0).at[1, 2].set(1.0).at[2, 3].set(1.0)
-    ids = jnp.arange(3000) % 3
-    frames = sample_jit(jax.random.key(0), state.replace(weights=one_hot), ids, lengths, NO_MIX)
-    np.testing.assert_array_equal(frame_to_bin(frames, lengths[ids], 5), jnp.array([3, 2, 3])[ids])
-    np.testing.assert_array_equal(np.unique(frames[ids == 1]), [3, 4])  # bin 2 of L=7: [3, 5)
-    # uniform weights: every frame lies in its clip, short clips never hit empty bins
-    frames = sample_jit(jax.random.key(1), state, ids, lengths)
-    assert bool(jnp.all((frames >= 0) & (frames < lengths[ids])))
-    np.testing.assert_array_equal(np.unique(frames[ids == 2]), [0, 1, 2])
-
-
-def test_sample__heavy_bin_gets_its_probability():
-    lengths = jnp.array([40])
-    state = init_sampler(lengths, 4).replace(weights=jnp.array([[0.7, 0.1, 0.1, 0.1]]))
-    n = 20_000
-    frames = np.asarray(sample_jit(jax.random.key(2), state, jnp.zeros(n, jnp.int32), lengths,
-                                   NO_MIX))
-    bins = frames // 10
-    np.testing.assert_allclose(np.bincount(bins, minlength=4) / n, [0.7, 0.1, 0.1, 0.1],
-                               atol=0.015)  # σ ≈ 0.003
-    per_frame = np.bincount(frames[bins == 0], minlength=10) / n  # uniform inside the bin
-    np.testing.assert_allclose(per_frame, 0.07, atol=0.01)
-
-
 def test_failure_rates_clip_probs_and_metrics():
     state = init_sampler(jnp.array([50, 50]), 5)
     np.testing.assert_allclose(metrics_jit(state)["clip_entropy"], 1.0, rtol=1e-6)
@@ -126,9 +96,7 @@ def test_failure_rates_clip_probs_and_metrics():
     np.testing.assert_allclose(clip_probs_jit(state, SamplerParams(clip_fail_mix=1.0)), [0.5, 0.5])
     np.testing.assert_allclose(clip_probs_jit(new), [0.5, 0.5])  # uniform by default
     np.testing.assert_allclose(clip_probs_jit(new, SamplerParams(clip_fail_mix=0.5)), [0.75, 0.25])
-    ids = jax.jit(sample_clips, static_argnums=2)(jax.random.key(3), new, 100,
-                                                   SamplerParams(clip_fail_mix=1.0))
-    assert bool(jnp.all(ids == 0))
+    np.testing.assert_allclose(clip_probs_jit(new, SamplerParams(clip_fail_mix=1.0)), [1.0, 0.0])
     metrics = metrics_jit(new)
     assert float(metrics["clip_entropy"][0]) < 1.0
     np.testing.assert_allclose(metrics["clip_entropy"][1], 1.0, rtol=1e-6)
@@ -167,8 +135,7 @@ def test_start_probs__uniform_share_over_non_empty_bins():
     np.testing.assert_allclose(probs, [[0.61, 0.13, 0.13, 0.13], [0.9, 0.0, 0.1, 0.0]],
                                rtol=1e-6)
     np.testing.assert_allclose(start_probs(state, NO_MIX), w)
-    # the default (BeyondMimic's 0.1) keeps a drained first bin drawn at >= 0.1/K
+    # the default (BeyondMimic's 0.1) keeps a drained first bin at 0.1/K (the env's draw of
+    # it: tests/envs/test_start_sampling.py)
     drained = state.replace(weights=jnp.array([[0.0, 0.0, 0.0, 1.0], [1.0, 0.0, 0.0, 0.0]]))
-    frames = np.asarray(sample_jit(jax.random.key(3), drained, jnp.zeros(20_000, jnp.int32),
-                                   lengths))
-    np.testing.assert_allclose(np.mean(frames < 10), 0.025, atol=0.005)  # σ ≈ 0.0011
+    np.testing.assert_allclose(start_probs(drained)[0], [0.025, 0.025, 0.025, 0.925], rtol=1e-6)
