@@ -2,10 +2,18 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
-import jax
-import pytest
+# The suite compiles far more than it runs (a few steps per program): XLA's CPU backend at LLVM
+# -O0 compiles about a quarter faster (tests/envs/test_tracking.py: 96 s -> 70 s on a 2-core
+# CPU, cold cache). Set before JAX starts its backend; subprocesses (the CLI tests) inherit it.
+_FLAG = "--xla_backend_optimization_level=0"
+if _FLAG not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {_FLAG}".strip()
+
+import jax  # noqa: E402
+import pytest  # noqa: E402
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 SHARED = REPO_ROOT.parent / "shared"
