@@ -153,7 +153,10 @@ def test_numpy_student_and_encoder_match_jax(parts, student_path):
     want = jax.jit(dagger.act, static_argnums=5)(variables, norm, latent, proprio, seeds, step)
     noise = jax.vmap(lambda s: jax.random.normal(jax.random.fold_in(s, step), (a,)))(seeds)
     got = sf.student().act(latent, proprio, np.asarray(noise))
-    np.testing.assert_allclose(got, np.asarray(want), atol=1e-5, rtol=1e-5)
+    # Random weights give actions up to ~100: float32 rounding (~1e-7 relative) summed in a
+    # different order is then ~1e-5 absolute, so the tolerance follows the actions' scale.
+    scale = max(float(np.abs(np.asarray(want)).max()), 1.0)
+    np.testing.assert_allclose(got, np.asarray(want), atol=1e-6 * scale, rtol=1e-5)
     np.testing.assert_allclose(library_latents(sf, lib), np.asarray(
         encode_library(ae, ae_params, lib)), atol=1e-5, rtol=1e-5)
 
