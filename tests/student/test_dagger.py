@@ -1,5 +1,5 @@
-"""A 2-iteration DAgger run on the built-in motions, for both students; determinism of DDIM;
-the student's own proprio history and its running normalisation."""
+"""The student's inputs (its own proprio history, running normalisation), determinism of DDIM,
+and (slow) a 2-iteration DAgger run on the built-in motions for both students."""
 
 from __future__ import annotations
 
@@ -48,8 +48,48 @@ def setup():
     return env, latents, teacher_policy, t_params, O.actor_spec(teacher_cfg, spec.num_joints)
 
 
-@pytest.mark.parametrize(("kind", "normalize"), [
-    ("diffusion", True), pytest.param("mlp", False, marks=pytest.mark.slow)])
+def test_inputs_and_act_without_an_update(setup):
+    """What the student reads and how ``act`` applies the statistics, on freshly reset envs
+    (``init`` only: the DAgger update's MJX compile is left to the slow test below and to
+    tests/student/test_loop.py, whose CLI run makes two DAgger iterations)."""
+    env, latents, teacher_policy, _, teacher_spec = setup
+    cfg = StudentConfig(kind="diffusion", history=STUDENT_H, num_envs=4, width=32, depth=2)
+    dagger = make_dagger(cfg, env, teacher_policy)
+    state = jax.jit(dagger.init)(jax.random.PRNGKey(2), env, latents)
+    frame = 6 + 3 * env.action_size
+    latent, proprio = student_inputs(env, state.env_state, latents, cfg.history)
+    assert latent.shape == (4, 16) and proprio.shape == (4, STUDENT_H * frame)
+    assert env.actor_spec == teacher_spec  # the longer buffer leaves the teacher's obs alone
+    assert state.env_state.obs.actor.shape == (4, teacher_spec.size)
+    assert state.env_state.info.history.shape == (4, STUDENT_H, frame)
+    with pytest.raises(ValueError, match="keeps 5 proprio frames, the student reads 6"):
+        student_inputs(env, state.env_state, latents, STUDENT_H + 1)
+    assert int(state.proprio_norm.count.lo) == 0  # identity until a rollout comes in
+    rng = np.random.default_rng(3)
+    norm = update_proprio_norm(state.proprio_norm, jnp.asarray(
+        rng.normal(size=(64, proprio.shape[-1])) * 2.0 + 1.0, jnp.float32))
+    # The zero-initialised adaLN and output layers make the untrained student output 0 for any
+    # input: perturb every parameter so that the checks below can fail.
+    leaves, tree = jax.tree.flatten(state.params)
+    keys = jax.random.split(jax.random.PRNGKey(4), len(leaves))
+    params = jax.tree.unflatten(tree, [x + 0.1 * jax.random.normal(k, x.shape)
+                                       for x, k in zip(leaves, keys, strict=True)])
+    a1 = dagger.act(params, norm, latent, proprio, state.seeds, 7)
+    assert float(jnp.std(a1)) > 1e-3
+    identity = init_proprio_norm(proprio.shape[-1])
+    np.testing.assert_allclose(np.asarray(a1), np.asarray(dagger.act(
+        params, identity, latent, (proprio - norm.mean) / norm.std, state.seeds, 7)),
+        rtol=1e-5, atol=1e-5)
+    assert not np.allclose(np.asarray(a1), np.asarray(dagger.act(  # the statistics matter
+        params, identity, latent, proprio, state.seeds, 7)))
+    a2 = dagger.act(params, norm, latent, proprio, state.seeds, 7)
+    np.testing.assert_array_equal(np.asarray(a1), np.asarray(a2))  # same seeds and step
+    a3 = dagger.act(params, norm, latent, proprio, state.seeds, 8)
+    assert not np.allclose(np.asarray(a1), np.asarray(a3))  # another step: other noise
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("kind", "normalize"), [("diffusion", True), ("mlp", False)])
 def test_two_dagger_iterations(setup, kind, normalize):
     env, latents, teacher_policy, t_params, teacher_spec = setup
     cfg = StudentConfig(kind=kind, history=STUDENT_H, normalize_proprio=normalize, num_envs=4,
