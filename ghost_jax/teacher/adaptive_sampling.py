@@ -80,13 +80,6 @@ def bin_edges(clip_lengths: jax.Array, num_bins: int) -> tuple[jax.Array, jax.Ar
     return edges[..., :-1], edges[..., 1:]
 
 
-def frame_to_bin(frames: jax.Array, clip_lengths: jax.Array, num_bins: int) -> jax.Array:
-    """Bin ``⌊f·K/L⌋`` (clipped to [0, K−1]) of each frame: (N,), (N,) -> (N,) int32."""
-    f = jnp.asarray(frames, jnp.int32)
-    length = jnp.maximum(jnp.asarray(clip_lengths, jnp.int32), 1)
-    return jnp.clip(f * num_bins // length, 0, num_bins - 1)
-
-
 def _uniform(mask: jax.Array) -> jax.Array:
     """Uniform probabilities over each clip's non-empty bins: (C, K) bool -> (C, K)."""
     return mask / jnp.sum(mask, axis=-1, keepdims=True)
@@ -130,7 +123,7 @@ def update(
     Args:
       state: current state, (C, K).
       clip_ids: (N,) clip of each episode.
-      bins: (N,) bin where each episode ended (``frame_to_bin`` of the last frame).
+      bins: (N,) bin where each episode ended (``TrackingEnv.start_bin`` of its time).
       failed: (N,) bool, the episode failed (terminated, not timed out / completed).
       params: sampler knobs.
       ended: (N,) bool, which rows are real episode ends (default: all). Rows with

@@ -137,6 +137,13 @@ def _normalize(norm: NormState, x: jax.Array, enabled: bool) -> jax.Array:
     return running_statistics.normalize(x, norm) if enabled else x
 
 
+def _start_distribution(env_params: TrackingParams, sampler: sampling.SamplerState,
+                        sp: sampling.SamplerParams) -> TrackingParams:
+    """``env_params`` with the start distribution the sampler gives: clips (C,), bins (C, K)."""
+    return env_params.replace(start_clip_probs=sampling.clip_probs(sampler, sp),
+                              start_bin_probs=sampling.start_probs(sampler, sp))
+
+
 def make_train(cfg: TeacherConfig, env: TrackingEnv) -> Teacher:
     """Build the teacher's pure training functions for ``env`` (see module docstring)."""
     if cfg.num_envs % cfg.num_minibatches:
@@ -155,8 +162,8 @@ def make_train(cfg: TeacherConfig, env: TrackingEnv) -> Teacher:
         key_net, key_env, key_state = jax.random.split(key, 3)
         params = network.init(key_net)
         sampler = sampling.init_sampler(env.lib.clip_length, cfg.num_bins)
-        env_params = default_params(env.lib.num_clips, cfg.num_bins).replace(
-            start_bin_probs=sampling.start_probs(sampler, hyper.sampler))
+        env_params = _start_distribution(default_params(env.lib.num_clips, cfg.num_bins),
+                                         sampler, hyper.sampler)
         env_state = v_reset(env, jax.random.split(key_env, cfg.num_envs), env_params)
         state = TrainState(
             ppo=init_train_state(params, optimizer, hyper.ppo),
@@ -247,9 +254,7 @@ def make_train(cfg: TeacherConfig, env: TrackingEnv) -> Teacher:
         sampler = sampling.update(state.sampler, ends["clip"].reshape(-1), bins.reshape(-1),
                                   (ends["termination"] > 0).reshape(-1), hyper.sampler,
                                   ended=ended.reshape(-1))
-        env_params = state.env_params.replace(
-            start_clip_probs=sampling.clip_probs(sampler, hyper.sampler),
-            start_bin_probs=sampling.start_probs(sampler, hyper.sampler))
+        env_params = _start_distribution(state.env_params, sampler, hyper.sampler)
         new_state = TrainState(ppo_state, actor_norm, critic_norm, sampler, env_params,
                                env_state, cat_state, key, state.iteration + 1)
         metrics = _iteration_metrics(env_metrics, ends, sgd_metrics, sampler, traj)

@@ -19,7 +19,7 @@ from ghost_jax.motion.builtin import builtin_clips
 from ghost_jax.motion.library import build_library
 from ghost_jax.robots import load_robot
 from ghost_jax.teacher import SamplerParams, init_sampler
-from ghost_jax.teacher.adaptive_sampling import clip_probs, start_probs
+from ghost_jax.teacher.adaptive_sampling import bin_edges, clip_probs, start_probs
 
 K = 4
 N = 20_000
@@ -45,6 +45,25 @@ def _params(env, clip_p, bin_p):
     return default_params(env.lib.num_clips, K).replace(
         start_clip_probs=jnp.asarray(clip_p, jnp.float32),
         start_bin_probs=jnp.asarray(bin_p, jnp.float32))
+
+
+def test_start_bin_of_every_frame_lies_inside_the_sampler_bin_edges(env):
+    """The bin a failure is recorded in (``start_bin`` of the time) is the bin of the frame
+    that ``bin_edges`` (the sampler's mask) assigns it: [⌈k·L/K⌉, ⌈(k+1)·L/K⌉).
+
+    The times are 0.001 frame after each frame: a frame exactly on a bin edge (f·K/L whole,
+    e.g. frame 117 of 351 at K = 3) is decided by float32 rounding, and episode-end times,
+    sums of float32 control steps, are not frame-exact anyway. No edge k·L/K lies in
+    (f, f + 0.001] for K < 1000 (its fractional part is a multiple of 1/K).
+    """
+    lengths = np.asarray(env.lib.clip_length)
+    clip = np.repeat(np.arange(len(lengths)), lengths)
+    frames = np.concatenate([np.arange(n) for n in lengths])
+    times = jnp.asarray((frames + 1e-3) / float(env.lib.fps), jnp.float32)
+    for num_bins in (3, K, 20):
+        k = np.asarray(env.start_bin(jnp.asarray(clip), times, num_bins))
+        lo, hi = map(np.asarray, bin_edges(env.lib.clip_length, num_bins))
+        assert np.all((lo[clip, k] <= frames) & (frames < hi[clip, k])), num_bins
 
 
 def test_one_hot_bin__times_inside_that_bin_of_that_clip(env, draw):

@@ -10,7 +10,6 @@ from ghost_jax.teacher import SamplerParams, adaptive_sampling, init_sampler
 from ghost_jax.teacher.adaptive_sampling import (
     bin_edges,
     clip_probs,
-    frame_to_bin,
     sampler_metrics,
     start_probs,
     update,
@@ -69,7 +68,7 @@ def test_update__floor_keeps_every_bin_reachable():
     np.testing.assert_allclose(relative.weights[0], expected, rtol=1e-6)
 
 
-def test_bin_edges__cover_each_clip_and_match_frame_to_bin():
+def test_bin_edges__cover_each_clip():
     lengths = jnp.array([50, 7, 3])
     lo, hi = bin_edges(lengths, 5)
     np.testing.assert_array_equal(lo[1], [0, 2, 3, 5, 6])  # ⌈k·7/5⌉
@@ -77,11 +76,7 @@ def test_bin_edges__cover_each_clip_and_match_frame_to_bin():
     state = init_sampler(lengths, 5)
     np.testing.assert_array_equal(state.bin_mask[2], [True, True, False, True, False])
     np.testing.assert_allclose(state.weights[2], [1 / 3, 1 / 3, 0, 1 / 3, 0], rtol=1e-6)
-    clip = np.repeat([0, 1, 2], [50, 7, 3])
-    frames = np.concatenate([np.arange(50), np.arange(7), np.arange(3)])
-    k = np.asarray(frame_to_bin(frames, np.asarray(lengths)[clip], 5))
-    lo, hi = np.asarray(lo), np.asarray(hi)
-    assert np.all((lo[clip, k] <= frames) & (frames < hi[clip, k]))
+    # (the env's start_bin puts every frame inside these edges: tests/envs/test_start_sampling)
 
 
 def test_failure_rates_clip_probs_and_metrics():
