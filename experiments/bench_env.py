@@ -157,6 +157,9 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p.add_argument("--raw-physics", action="store_true",
                    help="also time bare batched mjx.step of our model, two variants of it and "
                         "Playground's model at the largest --num-envs (experiments/raw_physics)")
+    p.add_argument("--raw-variants", nargs="+", default=None, metavar="NAME",
+                   help="the --raw-physics variants to time (default: the MJX-JAX ones; the "
+                        "MJX-Warp ones, raw_ours_warp and raw_playground_warp, need warp-lang)")
     p.add_argument("--no-autotune-variant", action="store_true",
                    help="also time ours at the largest --num-envs compiled with XLA's GPU GEMM "
                         "autotuning off (xla_gpu_autotune_level=0): compile time vs speed")
@@ -239,9 +242,14 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
 
     largest_only: list[str] = []  # jobs timed at the largest --num-envs only
     if args.raw_physics:
-        from experiments.raw_physics import VARIANTS, RawPhysicsBench
+        from experiments.raw_physics import VARIANTS, WARP_VARIANTS, RawPhysicsBench
 
-        largest_only = [v for v in VARIANTS if args.playground or v != "raw_playground"]
+        chosen = args.raw_variants or list(VARIANTS)
+        unknown = sorted(set(chosen) - {*VARIANTS, *WARP_VARIANTS})
+        if unknown:
+            raise SystemExit(f"unknown --raw-variants {unknown}; known: "
+                             f"{[*VARIANTS, *WARP_VARIANTS]}")
+        largest_only = [v for v in chosen if args.playground or "playground" not in v]
         for v in largest_only:
             variants.append((v, lambda n, v=v: RawPhysicsBench(v, n)))
 

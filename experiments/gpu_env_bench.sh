@@ -16,10 +16,21 @@
 # BENCH_TIMEOUT (s, default 540) kills the benchmark, keeping the call under the 10 min cap.
 # BENCH_NUM_ENVS (default "1024 4096 8192"): the sizes, the first one compiled alone.
 # BENCH_EXTRAS_ONLY=1: only the extras at the largest size, into env_throughput_extras.json.
+# BENCH_RAW_VARIANTS: the raw-physics variants (default: the MJX-JAX ones). Any *_warp one
+#   needs MJX-Warp: carry .warp_parts/b after a call that carried .warp_parts/a on the same
+#   warm machine (experiments/warp_parts.sh); BENCH_NAME then names the record. With
+#   BENCH_RAW_VARIANTS set, the no-autotune variant of the full env is not timed.
 set -uo pipefail
 
 NO_COMPILE_CACHE=1 source experiments/device_setup.sh  # timed compiles: no XLA cache
 export XLA_PYTHON_CLIENT_MEM_FRACTION="${XLA_PYTHON_CLIENT_MEM_FRACTION:-0.90}"
+
+raw=() autotune=(--no-autotune-variant)
+if [ -n "${BENCH_RAW_VARIANTS:-}" ]; then
+  # shellcheck disable=SC2206  # a word list
+  raw=(--raw-variants $BENCH_RAW_VARIANTS) autotune=()
+  case "$BENCH_RAW_VARIANTS" in *_warp*) source experiments/warp_parts.sh assemble || exit 1 ;; esac
+fi
 
 OUT="${OUT:-$PWD/experiments/results}"
 mkdir -p "$OUT" experiments/results
@@ -28,9 +39,10 @@ python3 -c "import jax, mujoco; print('jax', jax.__version__, jax.devices(), 'mu
 
 name=env_throughput extra=()
 if [ -n "${BENCH_EXTRAS_ONLY:-}" ]; then name=env_throughput_extras extra=(--extras-only); fi
+name="${BENCH_NAME:-$name}"
 timeout -s INT "${BENCH_TIMEOUT:-540}" python3 -m experiments.bench_env "${extra[@]}" \
   --num-envs ${BENCH_NUM_ENVS:-1024 4096 8192} --steps 50 --repeats 5 --playground --playground-no-dr \
-  --no-ours-nodr --raw-physics --no-autotune-variant --compile-workers 8 --time-budget "${BENCH_TIME_BUDGET:-300}" \
+  --no-ours-nodr --raw-physics "${raw[@]}" "${autotune[@]}" --compile-workers 8 --time-budget "${BENCH_TIME_BUDGET:-300}" \
   --out "$OUT/$name.json" 2>&1 | tee "$OUT/bench_env.log"
 rc=${PIPESTATUS[0]}
 
