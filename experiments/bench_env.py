@@ -45,7 +45,8 @@ DEFAULT_OUT = Path(__file__).resolve().parent / "results" / "env_throughput.json
 class OursBench:
     """Our tracking env (``make_tracking_env``), vmapped; env/params are jit arguments."""
 
-    def __init__(self, domain_randomization: bool) -> None:
+    def __init__(self, domain_randomization: bool, physics_impl: str = "jax",
+                 num_envs: int = 1) -> None:
         from ghost_jax.envs.config import TrackingConfig, default_params
         from ghost_jax.envs.tracking import make_tracking_env
         from ghost_jax.motion.builtin import builtin_clips
@@ -54,8 +55,10 @@ class OursBench:
 
         self.spec = load_robot("g1")
         lib = build_library(builtin_clips(self.spec), self.spec)
-        self.cfg = TrackingConfig(domain_randomization=domain_randomization)
-        self.env = make_tracking_env(self.spec, lib, self.cfg)
+        self.cfg = TrackingConfig(domain_randomization=domain_randomization,
+                                  physics_impl=physics_impl)
+        # MJX-Warp sizes its batch-wide contact pool by the batch: one env object per size
+        self.env = make_tracking_env(self.spec, lib, self.cfg, num_envs=num_envs)
         self.params = default_params(lib.num_clips)
         self.num_clips = int(lib.num_clips)
         self.substeps = int(self.env.substeps)
@@ -76,12 +79,16 @@ class OursBench:
         return jax.vmap(env.step, in_axes=(0, 0, None))(state, actions, params)
 
     def describe(self, state: Any) -> dict[str, Any]:
-        s = physics_settings(self.spec.mj_model(), self.env.model, state.data, self.env.substeps)
+        from ghost_jax.envs.physics import tracking_model
+
+        s = physics_settings(tracking_model(self.spec), self.env.model, state.data,
+                             self.env.substeps)
         s.update({
             "env": "ghost_jax.envs.tracking.TrackingEnv (G1 motion tracking)",
             "auto_reset": "built into TrackingEnv.step (full reset: fresh sampled start state "
                           "computed every step, selected where done)",
             "domain_randomization": self.cfg.domain_randomization,
+            "physics_impl": self.cfg.physics_impl,
             "refresh_kinematics": self.cfg.refresh_kinematics,
             "episode_steps": self.cfg.episode_steps,
             "num_clips": self.num_clips,
@@ -157,6 +164,9 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p.add_argument("--raw-physics", action="store_true",
                    help="also time bare batched mjx.step of our model, two variants of it and "
                         "Playground's model at the largest --num-envs (experiments/raw_physics)")
+    p.add_argument("--ours-warp", action="store_true",
+                   help="also time our env on MJX-Warp (physics_impl='warp', needs warp-lang) "
+                        "at every --num-envs, beside the MJX-JAX columns")
     p.add_argument("--raw-variants", nargs="+", default=None, metavar="NAME",
                    help="the --raw-physics variants to time (default: the MJX-JAX ones; the "
                         "MJX-Warp ones, raw_ours_warp and raw_playground_warp, need warp-lang)")
@@ -236,6 +246,8 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     variants: list[tuple[str, Callable[[int], Any]]] = [("ours", lambda n: ours(True))]
     if not args.no_ours_nodr:
         variants.append(("ours_nodr", lambda n: ours(False)))
+    if args.ours_warp:
+        variants.append(("ours_warp", lambda n: OursBench(True, "warp", n)))
     if args.playground:
         variants.append(("playground", lambda n: PlaygroundBench(
             n, not args.playground_no_dr, args.playground_full_reset)))

@@ -37,6 +37,11 @@ class TrackingConfig:
         which BeyondMimic trains with): returns are then O(1–10), the scale that rsl_rl's
         PPO constants (absolute value clip 0.2, gradient-norm clip 1.0) are tuned for. The
         ``reward/*`` metrics stay the unscaled terms.
+      physics_impl: "jax" (MJX-JAX, any device) or "warp" (MJX-Warp, needs ``warp-lang``;
+        written for NVIDIA GPUs). Same model, task and observations.
+      warp_contact_slack: MJX-Warp keeps one contact pool for the whole batch and a constraint
+        budget per env; both are this factor times the MJX-JAX model's static contact and row
+        counts (every contact MJX-JAX could see fits).
     """
 
     control_dt: float = 0.02
@@ -49,8 +54,12 @@ class TrackingConfig:
     refresh_kinematics: bool = True
     action_clip: float = 5.0
     reward_dt_scale: bool = True
+    physics_impl: str = "jax"
+    warp_contact_slack: float = 1.5
 
     def __post_init__(self) -> None:
+        if self.physics_impl not in ("jax", "warp"):
+            raise ValueError(f"physics_impl must be 'jax' or 'warp', not {self.physics_impl!r}")
         if self.proprio_buffer is not None and self.proprio_buffer < self.history:
             raise ValueError(f"proprio_buffer {self.proprio_buffer} < history {self.history}: "
                              "the buffer must hold the actor's history frames")

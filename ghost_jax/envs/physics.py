@@ -2,8 +2,15 @@
 
 Randomisation is pure: a per-env ``DomainSample`` lives in the env state and ``randomized_model``
 returns a model with those values swapped in (inside ``vmap`` that makes only the touched
-fields batched). Sensing (``RobotKinematics``) reads the same fields from ``mjx.Data`` and from
-``mujoco.MjData``, so playback in CPU MuJoCo computes observations with this very code.
+fields batched). Sensing (``RobotKinematics``, ``contact_summary``) reads the same fields from
+``mjx.Data`` and from ``mujoco.MjData``, so playback in CPU MuJoCo computes observations with
+this very code.
+
+Two MJX implementations run the same task (``TrackingConfig.physics_impl``): MJX-JAX and
+MJX-Warp (``warp-lang``, NVIDIA GPUs). Everything the task reads is a field both fill per env:
+poses, ``cdof`` and ``qvel`` (body velocities, ``body_velocities``), and the model's contact
+sensors (``tracking_model`` adds one per contact pair), never the contact or constraint arrays,
+which MJX-Warp keeps in one pool for the whole batch.
 """
 
 from __future__ import annotations
@@ -65,9 +72,82 @@ class PhysicsIds:
     foot_floor_pairs: np.ndarray  # (P,) pair ids whose friction DR randomises
     torso_body_id: int
     body_rootid: np.ndarray  # (nbody,)
+    # (K, nv) 1 where dof j moves tracked body k (the body's own dofs and its ancestors')
+    tracked_dof_mask: np.ndarray
+    # sensordata addresses of the pair contact sensors (see tracking_model)
+    foot_found_adr: np.ndarray  # (2, P) per foot side, the count of active contacts per pair
+    foot_force_adr: np.ndarray  # (2, P, S) normal force in each of S contact slots
+    undesired_found_adr: np.ndarray  # (U,) the count of active contacts of each other pair
     qpos_adr: np.ndarray  # (J,)
     dof_adr: np.ndarray  # (J,)
     nominal_friction: float
+
+
+# Contact sensors (mjSENS_CONTACT) that tracking_model adds, one per contact pair; data bits
+# and the reduction as in MuJoCo's <contact data=... reduce=...>.
+_CONTACT_FOUND, _CONTACT_FORCE = 1 << 0, 1 << 1
+_REDUCE_MINDIST = 1  # active matching contacts first, so slots [0, found) are the active ones
+FOOT_CONTACT_SLOTS = 4  # contacts read per foot-floor pair (a sphere touches a plane once)
+_SENSOR_PREFIX = "tracking_contact_"
+
+
+def _is_foot_floor(spec: RobotSpec, g1: int, g2: int) -> bool:
+    feet = set(spec.foot_geom_ids.tolist())
+    return bool({g1, g2} & feet) and spec.floor_geom_id in (g1, g2)
+
+
+def tracking_model(spec: RobotSpec) -> mujoco.MjModel:
+    """The robot's scene with one contact sensor per contact pair, for ``contact_summary``.
+
+    Foot-floor pairs get ``data="found force"`` (the count of active contacts, then the
+    contact-frame force of up to ``FOOT_CONTACT_SLOTS`` of them, deepest first); every other
+    pair ``data="found"``. Sensors change nothing in the dynamics.
+    """
+    mj_spec = mujoco.MjSpec.from_file(str(spec.scene_path))
+    model = mj_spec.compile()
+    for p in range(model.npair):
+        g1, g2 = int(model.pair_geom1[p]), int(model.pair_geom2[p])
+        foot = _is_foot_floor(spec, g1, g2)
+        name = lambda g: mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g)  # noqa: E731
+        mj_spec.add_sensor(
+            name=f"{_SENSOR_PREFIX}{p}",
+            type=mujoco.mjtSensor.mjSENS_CONTACT,
+            objtype=mujoco.mjtObj.mjOBJ_GEOM, objname=name(g1),
+            reftype=mujoco.mjtObj.mjOBJ_GEOM, refname=name(g2),
+            intprm=[_CONTACT_FOUND | _CONTACT_FORCE if foot else _CONTACT_FOUND,
+                    _REDUCE_MINDIST, FOOT_CONTACT_SLOTS if foot else 1],
+        )
+    return mj_spec.compile()
+
+
+def _contact_sensor_adr(spec: RobotSpec, model: mujoco.MjModel, first_foot_body: int
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(foot_found_adr (2, P), foot_force_adr (2, P, S), undesired_found_adr (U,))."""
+    found: list[list[int]] = [[], []]
+    force: list[list[list[int]]] = [[], []]
+    undesired = []
+    for p in range(model.npair):
+        sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, f"{_SENSOR_PREFIX}{p}")
+        if sid < 0:
+            raise ValueError(f"contact pair {p} has no sensor: build the model with "
+                             "physics.tracking_model")
+        adr = int(model.sensor_adr[sid])
+        g1, g2 = int(model.pair_geom1[p]), int(model.pair_geom2[p])
+        if not _is_foot_floor(spec, g1, g2):
+            if not {g1, g2} & set(spec.foot_geom_ids.tolist()):
+                undesired.append(adr)  # a pair with a foot geom off the floor counts as neither
+            continue
+        foot_geom = g1 if g1 != spec.floor_geom_id else g2
+        side = 0 if model.geom_bodyid[foot_geom] == first_foot_body else 1
+        found[side].append(adr)
+        # S slots of (found, force (3) in the contact frame, normal first)
+        force[side].append([adr + 4 * k + 1 for k in range(FOOT_CONTACT_SLOTS)])
+    if len(found[0]) != len(found[1]):
+        raise ValueError(f"feet have {len(found[0])} and {len(found[1])} floor pairs; the "
+                         "contact summary expects the same count per foot")
+    return (np.array(found, np.int32).reshape(2, -1),
+            np.array(force, np.int32).reshape(2, -1, FOOT_CONTACT_SLOTS),
+            np.array(undesired, np.int32))
 
 
 def physics_ids(spec: RobotSpec, model: mujoco.MjModel) -> PhysicsIds:
@@ -85,6 +165,7 @@ def physics_ids(spec: RobotSpec, model: mujoco.MjModel) -> PhysicsIds:
     nominal = float(model.pair_friction[pairs[0], 0]) if pairs else 1.0
     first_foot_body = int(model.site_bodyid[spec.feet_site_ids[0]])
     on_first = np.array([model.geom_bodyid[g] == first_foot_body for g in spec.foot_geom_ids])
+    foot_found, foot_force, undesired = _contact_sensor_adr(spec, model, first_foot_body)
     return PhysicsIds(
         tracked_body_ids=spec.tracked_body_ids,
         anchor_index=tracked.index(spec.anchor_body),
@@ -96,10 +177,26 @@ def physics_ids(spec: RobotSpec, model: mujoco.MjModel) -> PhysicsIds:
         foot_floor_pairs=np.array(pairs, dtype=np.int32),
         torso_body_id=spec.anchor_body_id,
         body_rootid=model.body_rootid.copy(),
+        tracked_dof_mask=_dof_mask(model, spec.tracked_body_ids),
+        foot_found_adr=foot_found,
+        foot_force_adr=foot_force,
+        undesired_found_adr=undesired,
         qpos_adr=spec.qpos_adr,
         dof_adr=spec.dof_adr,
         nominal_friction=nominal,
     )
+
+
+def _dof_mask(model: mujoco.MjModel, bodies: np.ndarray) -> np.ndarray:
+    """(len(bodies), nv) float32: 1 where a dof belongs to the body or one of its ancestors."""
+    mask = np.zeros((len(bodies), model.nv), np.float32)
+    for k, b in enumerate(bodies):
+        b = int(b)
+        while b > 0:
+            start, num = model.body_dofadr[b], model.body_dofnum[b]
+            mask[k, start:start + num] = 1.0
+            b = int(model.body_parentid[b])
+    return mask
 
 
 def identity_domain(model: mjx.Model, num_joints: int, nominal_friction: float) -> DomainSample:
@@ -147,6 +244,40 @@ def randomized_model(model: mjx.Model, ids: PhysicsIds, dr: DomainSample) -> mjx
     )
 
 
+def make_physics(mj_model: mujoco.MjModel, impl: str = "jax", num_envs: int = 1,
+                 contact_slack: float = 1.5) -> tuple[mjx.Model, mjx.Data]:
+    """(MJX model, one env's initial data) on MJX-JAX or MJX-Warp.
+
+    MJX-Warp keeps the contacts of all ``num_envs`` envs in one pool (``naconmax``) and
+    ``njmax`` constraint rows per env: both are ``contact_slack`` times the MJX-JAX data's
+    static sizes (its contact slots and rows), so every contact MJX-JAX could see fits. Warp
+    prints a line when Newton stops at its iteration budget, which a 4-iteration solver does
+    by design (MJX-JAX does so silently): that warning is switched off, those about contact
+    or row overflow stay.
+    """
+    jax_model = mjx.put_model(mj_model, impl="jax")
+    jax_data = mjx.make_data(jax_model)
+    if impl == "jax":
+        return jax_model, jax_data
+    if impl != "warp":
+        raise ValueError(f"unknown MJX implementation {impl!r}")
+    try:
+        import warp  # noqa: F401
+        from mujoco.mjx.third_party.mujoco_warp._src.types import OverflowType
+    except ImportError as err:
+        raise ImportError("physics_impl='warp' needs warp-lang (pip install warp-lang)") from err
+    ncon = int(jax_data._impl.contact.dist.shape[0])
+    nefc = int(jax_data._impl.efc_J.shape[0])
+    model = mjx.put_model(mj_model, impl="warp")
+    opt = model.opt._impl
+    quiet = int(opt.warn_overflow) & ~int(OverflowType.ITERATIONS | OverflowType.LS_ITERATIONS)
+    model = model.replace(opt=model.opt.replace(_impl=opt.replace(warn_overflow=quiet)))
+    data = mjx.make_data(mj_model, impl="warp",
+                         naconmax=max(1, int(contact_slack * ncon * num_envs)),
+                         njmax=max(1, int(contact_slack * nefc)))
+    return model, data
+
+
 def physics_step(model: mjx.Model, data: mjx.Data, ctrl: jax.Array, substeps: int) -> mjx.Data:
     """Hold ``ctrl`` for ``substeps`` MJX steps."""
     data = data.replace(ctrl=ctrl)
@@ -159,10 +290,19 @@ def physics_step(model: mjx.Model, data: mjx.Data, ctrl: jax.Array, substeps: in
 
 
 def refresh_kinematics(model: mjx.Model, data: mjx.Data) -> mjx.Data:
-    """Body poses and velocities at the current qpos/qvel (mjx.step leaves them one step old)."""
+    """Body poses and ``cdof`` at the current qpos (mjx.step leaves them one step old); body
+    velocities follow from ``cdof`` and qvel (``body_velocities``), in both MJX backends."""
     data = mjx.kinematics(model, data)
-    data = mjx.com_pos(model, data)
-    return mjx.com_vel(model, data)
+    return mjx.com_pos(model, data)
+
+
+def body_velocities(ids: PhysicsIds, cdof: jax.Array, qvel: jax.Array) -> jax.Array:
+    """(K, 6) spatial velocity (angular, linear) of each tracked body, in MuJoCo's ``cvel``
+    convention (about the subtree CoM of the body's root, world axes).
+
+    ``cvel`` of a body is the sum of ``cdof_j · qvel_j`` over its own and its ancestors' dofs,
+    which is what MuJoCo's ``mj_comVel`` accumulates down the tree; cdof (nv, 6)."""
+    return jnp.asarray(ids.tracked_dof_mask) @ (jnp.asarray(cdof) * jnp.asarray(qvel)[:, None])
 
 
 @struct.dataclass
@@ -187,14 +327,14 @@ class RobotKinematics:
 
 
 def robot_kinematics(ids: PhysicsIds, data: mjx.Data | mujoco.MjData) -> RobotKinematics:
-    """Read ``RobotKinematics`` from MJX or CPU MuJoCo data (after kinematics and com_vel).
+    """Read ``RobotKinematics`` from MJX or CPU MuJoCo data (after kinematics and com_pos).
 
     MuJoCo's ``cvel`` is (angular, linear) about the subtree CoM of each body's root; the
     linear velocity of a body's origin is ``v + ω × (xpos - subtree_com[root])``.
     """
     b = ids.tracked_body_ids
     qpos, qvel = jnp.asarray(data.qpos), jnp.asarray(data.qvel)
-    cvel = jnp.asarray(data.cvel)[b]
+    cvel = body_velocities(ids, data.cdof, qvel)
     com = jnp.asarray(data.subtree_com)[ids.body_rootid[b]]
     xpos = jnp.asarray(data.xpos)[b]
     ang = cvel[:, :3]
@@ -213,30 +353,21 @@ def robot_kinematics(ids: PhysicsIds, data: mjx.Data | mujoco.MjData) -> RobotKi
     )
 
 
-def contact_summary(ids: PhysicsIds, data: mjx.Data) -> tuple[jax.Array, jax.Array]:
+def contact_summary(ids: PhysicsIds, data: mjx.Data | mujoco.MjData
+                    ) -> tuple[jax.Array, jax.Array]:
     """Per-foot normal force (2,) N, and the number of undesired contacts ().
 
-    Feet are told apart by the body of each foot site; an undesired contact is any active
-    contact (dist < 0) that involves no foot geom. With pyramidal cones the normal force of a
-    contact is the sum of its 2(dim-1) facet forces (dim 1: the single row).
+    Read from the pair contact sensors of ``tracking_model`` (filled by the last physics
+    substep): a foot's force is the sum of the normal forces of its floor pairs' active
+    contacts (slots past a pair's ``found`` count are not contacts); an undesired contact is an
+    active contact of a pair that involves no foot geom. Feet are told apart by the body of
+    each foot site.
     """
-    contact = data._impl.contact
-    efc_force = data._impl.efc_force
-    active = contact.dist < 0
-    rows = jnp.where(contact.dim > 1, 2 * (contact.dim - 1), 1)
-    offsets = jnp.arange(4)
-    addr = contact.efc_address[:, None] + offsets[None]
-    valid = (offsets[None] < rows[:, None]) & (contact.efc_address[:, None] >= 0)
-    forces = jnp.where(valid, efc_force[jnp.clip(addr, 0, efc_force.shape[0] - 1)], 0.0)
-    normal = forces.sum(axis=1)  # (ncon,)
-    feet, left, right = ids.foot_geom_ids, ids.left_foot_geom_ids, ids.right_foot_geom_ids
-
-    def involves(geoms: np.ndarray) -> jax.Array:
-        return jnp.isin(contact.geom1, geoms) | jnp.isin(contact.geom2, geoms)
-
-    foot_force = jnp.stack(
-        [jnp.sum(jnp.where(involves(left), normal, 0.0)),
-         jnp.sum(jnp.where(involves(right), normal, 0.0))]
-    )
-    undesired = jnp.sum(active & ~involves(feet)).astype(jnp.float32)
+    sensors = jnp.asarray(data.sensordata)
+    found = sensors[ids.foot_found_adr]  # (2, P)
+    normal = sensors[ids.foot_force_adr]  # (2, P, S)
+    slot = jnp.arange(ids.foot_force_adr.shape[-1])
+    active = slot[None, None, :] < found[..., None]
+    foot_force = jnp.sum(jnp.where(active, normal, 0.0), axis=(1, 2))
+    undesired = jnp.sum(sensors[ids.undesired_found_adr]).astype(jnp.float32)
     return foot_force, undesired

@@ -25,6 +25,7 @@ from ghost_jax.envs.physics import (
     RobotKinematics,
     contact_summary,
     identity_domain,
+    make_physics,
     mjx,
     physics_ids,
     physics_step,
@@ -32,6 +33,7 @@ from ghost_jax.envs.physics import (
     refresh_kinematics,
     robot_kinematics,
     sample_domain,
+    tracking_model,
 )
 from ghost_jax.envs.rewards import (
     PENALTY_TERMS,
@@ -216,7 +218,9 @@ class TrackingEnv:
         if self.cfg.refresh_kinematics:
             data = refresh_kinematics(model, data)
         is_nan = ~(jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel)))
-        data = jax.tree.map(lambda x: jnp.where(is_nan, jnp.zeros_like(x), x), data)
+        # a NaN env continues from zeros until this step's auto-reset replaces it (Data.where
+        # leaves MJX-Warp's batch-wide contact pool alone)
+        data = data.where(is_nan, jax.tree.map(jnp.zeros_like, data))
 
         t = info.time + self.cfg.control_dt
         info = info.replace(key=key, time=t, step=info.step + 1, next_push=next_push)
@@ -270,7 +274,7 @@ class TrackingEnv:
             return jnp.where(done, b, a)
 
         return stepped.replace(
-            data=jax.tree.map(pick, stepped.data, fresh.data),
+            data=stepped.data.where(done, fresh.data),
             obs=jax.tree.map(pick, stepped.obs, fresh.obs),
             info=jax.tree.map(pick, stepped.info, fresh.info),
             episode_return=jnp.where(done, 0.0, stepped.episode_return),
@@ -368,21 +372,27 @@ TERMINATION_METRICS = (
 
 
 def make_tracking_env(
-    spec: RobotSpec, lib: MotionLibrary, cfg: TrackingConfig = TrackingConfig()
+    spec: RobotSpec, lib: MotionLibrary, cfg: TrackingConfig = TrackingConfig(),
+    num_envs: int = 1,
 ) -> TrackingEnv:
-    """Build the env for ``spec``'s robot tracking the clips of ``lib``."""
-    mj_model = spec.mj_model()
+    """Build the env for ``spec``'s robot tracking the clips of ``lib``.
+
+    ``num_envs``: the batch the env will be vmapped over. Only MJX-Warp
+    (``cfg.physics_impl="warp"``) needs it, to size its batch-wide contact pool.
+    """
+    mj_model = tracking_model(spec)
     substeps = round(cfg.control_dt / mj_model.opt.timestep)
     if not np.isclose(substeps * mj_model.opt.timestep, cfg.control_dt):
         raise ValueError(
             f"control_dt {cfg.control_dt} is not a multiple of the timestep {mj_model.opt.timestep}"
         )
-    model = mjx.put_model(mj_model)
+    model, base_data = make_physics(mj_model, cfg.physics_impl, num_envs,
+                                    cfg.warp_contact_slack)
     ids = physics_ids(spec, mj_model)
     nbody = mj_model.nbody
     return TrackingEnv(
         model=model,
-        base_data=mjx.make_data(model),
+        base_data=base_data,
         lib=lib,
         default_joint_pos=jnp.asarray(spec.default_joint_pos, jnp.float32),
         action_scale=jnp.asarray(spec.action_scale, jnp.float32),

@@ -19,7 +19,7 @@ from flax import struct
 
 from ghost_jax import math as gmath
 from ghost_jax.envs import observations as O
-from ghost_jax.envs.physics import physics_ids, robot_kinematics
+from ghost_jax.envs.physics import physics_ids, robot_kinematics, tracking_model
 from ghost_jax.envs.rewards import termination_causes
 from ghost_jax.eval.metrics import step_metrics
 from ghost_jax.motion.library import MotionLibrary, frame_at
@@ -34,12 +34,12 @@ class Sensed:
     qvel: jax.Array  # (nv,)
     xpos: jax.Array  # (nbody, 3)
     xquat: jax.Array  # (nbody, 4)
-    cvel: jax.Array  # (nbody, 6)
+    cdof: jax.Array  # (nv, 6)
     subtree_com: jax.Array  # (nbody, 3)
 
 
 def sensed(data: mujoco.MjData) -> Sensed:
-    """Copy the kinematic fields of ``data`` (call after ``mj_forward``)."""
+    """Copy the kinematic fields of ``data`` (call after ``mj_forward`` or ``mj_comPos``)."""
     return Sensed(*(np.array(getattr(data, f.name), np.float32)
                     for f in dataclasses.fields(Sensed)))
 
@@ -55,7 +55,7 @@ def make_observer(robot: str, cfg, actor_spec):
     TrackingConfig, ObsSpec), so runners of one policy share the compiled functions.
     """
     spec = load_robot(robot)
-    ids = physics_ids(spec, spec.mj_model())
+    ids = physics_ids(spec, tracking_model(spec))
     num_joints = spec.num_joints
     anchor = ids.anchor_index
     offsets = np.asarray(cfg.future_steps, np.float32) * cfg.control_dt

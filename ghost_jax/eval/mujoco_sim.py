@@ -33,7 +33,7 @@ import numpy as np
 
 from ghost_jax.envs import observations as O
 from ghost_jax.envs.config import TerminationParams, default_params
-from ghost_jax.envs.physics import physics_ids
+from ghost_jax.envs.physics import physics_ids, tracking_model
 from ghost_jax.envs.tracking import TERMINATION_METRICS
 from ghost_jax.eval.metrics import STEP_METRICS
 from ghost_jax.eval.mjx_eval import summarize_clips
@@ -109,7 +109,7 @@ class MujocoRunner:
                           "(model hash differs); playing anyway", stacklevel=2)
         self.pf, self.lib, self.perturb, self.termination = pf, lib, perturb, termination
         self.spec = spec
-        self.model = spec.mj_model()
+        self.model = tracking_model(spec)
         if not np.isclose(self.model.opt.timestep, pf.physics_dt):
             warnings.warn(f"model timestep {self.model.opt.timestep} != exported physics dt "
                           f"{pf.physics_dt}; using the exported one", stacklevel=2)
