@@ -90,6 +90,11 @@ def run_config_from_dict(d: dict) -> RunConfig:
 
 
 def build_env(cfg: RunConfig, motions: tuple[str, ...] | None = None) -> TrackingEnv:
+    if cfg.env.physics_impl != "jax":
+        # MJX-Warp sizes one contact pool per batch, and training, evaluation and DAgger
+        # each vmap the env at their own batch size: not wired through these loops yet.
+        raise ValueError(f"runs train and evaluate on MJX-JAX; physics_impl="
+                         f"{cfg.env.physics_impl!r} is for the env API and benchmark only")
     spec = load_robot(cfg.robot)
     clips = load_clips(spec, cfg.motions if motions is None else motions, cfg.motion_fps)
     return make_tracking_env(spec, build_library(clips, spec, DEFAULT_FPS), cfg.env)

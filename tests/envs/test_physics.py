@@ -83,7 +83,7 @@ def test_contact_summary_matches_mujoco_contacts(robot, pitch, height):
 
 
 def test_fallen_robot_has_undesired_contacts(robot):
-    spec, model, ids = robot
+    _, model, ids = robot
     data = _fallen_state(model, 1.5, 0.2)
     _, undesired = contact_summary(ids, data)
     assert float(undesired) >= 1  # the test above is not vacuous

@@ -1,0 +1,65 @@
+"""The tracking env on MJX-Warp against MJX-JAX (CPU; skipped where warp-lang is absent).
+
+MJX-Warp's CPU backend needs warp-lang's full wheel (its warp-clang library compiles the CPU
+kernels). Without domain randomisation both backends start from the same states and take the
+same actions; they differ only by solver arithmetic (float32, contact order), so states agree
+to centimetres over 20 steps and rewards to a few per cent.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+pytest.importorskip("warp", reason="MJX-Warp needs warp-lang (pip install warp-lang)")
+
+from ghost_jax.envs.config import TrackingConfig, default_params
+from ghost_jax.envs.tracking import make_tracking_env
+from ghost_jax.motion.builtin import builtin_clips
+from ghost_jax.motion.library import build_library
+from ghost_jax.robots import load_robot
+
+N, STEPS = 4, 20
+
+
+def _rollout(impl: str) -> dict[str, np.ndarray]:
+    spec = load_robot("g1")
+    lib = build_library(builtin_clips(spec), spec)
+    env = make_tracking_env(spec, lib, TrackingConfig(physics_impl=impl,
+                                                      domain_randomization=False), num_envs=N)
+    params = default_params(lib.num_clips)
+    reset = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))
+    step = jax.jit(jax.vmap(env.step, in_axes=(0, 0, None)))
+    state = reset(jax.random.split(jax.random.PRNGKey(0), N), params)
+    out: dict[str, list] = {"qpos": [], "reward": [], "foot_force": []}
+    for i in range(STEPS):
+        action = 0.2 * jnp.sin(0.1 * i + jnp.arange(N * env.action_size).reshape(N, -1))
+        state = step(state, action, params)
+        out["qpos"].append(np.asarray(state.data.qpos))
+        out["reward"].append(np.asarray(state.reward))
+        foot = env.critic_spec.slices()["foot_force"]
+        out["foot_force"].append(np.asarray(state.obs.critic[:, foot]))
+    return {k: np.stack(v) for k, v in out.items()}
+
+
+@pytest.fixture(scope="module")
+def rollouts():
+    return _rollout("jax"), _rollout("warp")
+
+
+def test_warp_env_tracks_the_jax_env(rollouts):
+    ours_jax, ours_warp = rollouts
+    assert all(np.all(np.isfinite(v)) for v in ours_warp.values())
+    np.testing.assert_allclose(ours_warp["qpos"], ours_jax["qpos"], atol=0.05)
+    np.testing.assert_allclose(ours_warp["reward"], ours_jax["reward"], rtol=0.05, atol=1e-3)
+
+
+def test_warp_feet_carry_the_robot(rollouts):
+    """Foot forces (in body weights, critic observation) from warp's contact sensors."""
+    ours_jax, ours_warp = rollouts
+    total = ours_warp["foot_force"].sum(axis=-1)  # (T, N) both feet
+    assert np.median(total) > 0.5  # standing on its feet: about one body weight
+    np.testing.assert_allclose(np.median(total), np.median(ours_jax["foot_force"].sum(-1)),
+                               rtol=0.2)
