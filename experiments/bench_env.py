@@ -246,11 +246,11 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     variants: list[tuple[str, Callable[[int], Any]]] = [("ours", lambda n: ours(True))]
     if not args.no_ours_nodr:
         variants.append(("ours_nodr", lambda n: ours(False)))
-    if args.ours_warp:
-        variants.append(("ours_warp", lambda n: OursBench(True, "warp", n)))
     if args.playground:
         variants.append(("playground", lambda n: PlaygroundBench(
             n, not args.playground_no_dr, args.playground_full_reset)))
+    if args.ours_warp:  # after the anchor: a warp failure cannot cost the Playground column
+        variants.append(("ours_warp", lambda n: OursBench(True, "warp", n)))
 
     largest_only: list[str] = []  # jobs timed at the largest --num-envs only
     if args.raw_physics:
