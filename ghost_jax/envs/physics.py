@@ -65,9 +65,6 @@ class PhysicsIds:
     tracked_body_ids: np.ndarray  # (K,)
     anchor_index: int  # index of the anchor body inside the tracked list
     end_effector_index: np.ndarray  # (E,) indices inside the tracked list
-    foot_geom_ids: np.ndarray  # (F,) all foot geoms
-    left_foot_geom_ids: np.ndarray  # first foot (feet_sites[0]'s side)
-    right_foot_geom_ids: np.ndarray
     floor_geom_id: int
     foot_floor_pairs: np.ndarray  # (P,) pair ids whose friction DR randomises
     torso_body_id: int
@@ -105,10 +102,13 @@ def tracking_model(spec: RobotSpec) -> mujoco.MjModel:
     """
     mj_spec = mujoco.MjSpec.from_file(str(spec.scene_path))
     model = mj_spec.compile()
+
+    def name(geom: int) -> str:
+        return mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, geom)
+
     for p in range(model.npair):
         g1, g2 = int(model.pair_geom1[p]), int(model.pair_geom2[p])
         foot = _is_foot_floor(spec, g1, g2)
-        name = lambda g: mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g)  # noqa: E731
         mj_spec.add_sensor(
             name=f"{_SENSOR_PREFIX}{p}",
             type=mujoco.mjtSensor.mjSENS_CONTACT,
@@ -164,15 +164,11 @@ def physics_ids(spec: RobotSpec, model: mujoco.MjModel) -> PhysicsIds:
     ]
     nominal = float(model.pair_friction[pairs[0], 0]) if pairs else 1.0
     first_foot_body = int(model.site_bodyid[spec.feet_site_ids[0]])
-    on_first = np.array([model.geom_bodyid[g] == first_foot_body for g in spec.foot_geom_ids])
     foot_found, foot_force, undesired = _contact_sensor_adr(spec, model, first_foot_body)
     return PhysicsIds(
         tracked_body_ids=spec.tracked_body_ids,
         anchor_index=tracked.index(spec.anchor_body),
         end_effector_index=np.array([tracked.index(b) for b in spec.end_effectors]),
-        foot_geom_ids=spec.foot_geom_ids,
-        left_foot_geom_ids=spec.foot_geom_ids[on_first],
-        right_foot_geom_ids=spec.foot_geom_ids[~on_first],
         floor_geom_id=spec.floor_geom_id,
         foot_floor_pairs=np.array(pairs, dtype=np.int32),
         torso_body_id=spec.anchor_body_id,

@@ -43,9 +43,16 @@ def _fallen_state(model: mujoco.MjModel, pitch: float, height: float) -> mujoco.
     return data
 
 
+def _feet(spec, model) -> tuple[set, set]:
+    """(all foot geoms, the first foot site's side)."""
+    first = model.site_bodyid[spec.feet_site_ids[0]]
+    feet = set(spec.foot_geom_ids.tolist())
+    return feet, {g for g in feet if model.geom_bodyid[g] == first}
+
+
 def _truth(spec, ids, model, data) -> tuple[np.ndarray, int]:
     """Per-foot normal force and undesired-contact count from MuJoCo's contact list."""
-    feet, left = set(spec.foot_geom_ids.tolist()), set(ids.left_foot_geom_ids.tolist())
+    feet, left = _feet(spec, model)
     force, undesired, f = np.zeros(2), 0, np.zeros(6)
     for i in range(data.ncon):
         c = data.contact[i]
@@ -108,7 +115,7 @@ def test_mjx_contact_summary_matches_its_constraint_forces(robot):
     contact, efc = data._impl.contact, np.asarray(data._impl.efc_force)
     dist, geom = np.asarray(contact.dist), np.asarray(contact.geom)
     adr, dim = np.asarray(contact.efc_address), np.asarray(contact.dim)
-    feet, left = set(spec.foot_geom_ids.tolist()), set(ids.left_foot_geom_ids.tolist())
+    feet, left = _feet(spec, model)
     want, want_undesired = np.zeros(2), 0
     for i in np.flatnonzero(dist < 0):
         rows = 2 * (dim[i] - 1) if dim[i] > 1 else 1
