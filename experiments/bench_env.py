@@ -164,6 +164,9 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p.add_argument("--raw-physics", action="store_true",
                    help="also time bare batched mjx.step of our model, two variants of it and "
                         "Playground's model at the largest --num-envs (experiments/raw_physics)")
+    p.add_argument("--no-ours", action="store_true",
+                   help="skip our MJX-JAX env (e.g. a short call that times only --ours-warp "
+                        "against Playground)")
     p.add_argument("--ours-warp", action="store_true",
                    help="also time our env on MJX-Warp (physics_impl='warp', needs warp-lang) "
                         "at every --num-envs, beside the MJX-JAX columns")
@@ -243,7 +246,9 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
             ours_cache[dr] = OursBench(dr)
         return ours_cache[dr]
 
-    variants: list[tuple[str, Callable[[int], Any]]] = [("ours", lambda n: ours(True))]
+    variants: list[tuple[str, Callable[[int], Any]]] = []
+    if not args.no_ours:
+        variants.append(("ours", lambda n: ours(True)))
     if not args.no_ours_nodr:
         variants.append(("ours_nodr", lambda n: ours(False)))
     if args.playground:

@@ -21,6 +21,7 @@
 #   warm machine (experiments/warp_parts.sh); BENCH_NAME then names the record. With
 #   BENCH_RAW_VARIANTS set, the no-autotune variant of the full env is not timed.
 # BENCH_OURS_WARP=1: also our env on MJX-Warp at every size (ours_warp_* columns; warp as above).
+# BENCH_NO_OURS=1: without our MJX-JAX env (a short call: ours_warp against Playground only).
 set -uo pipefail
 
 NO_COMPILE_CACHE=1 source experiments/device_setup.sh  # timed compiles: no XLA cache
@@ -32,6 +33,7 @@ if [ -n "${BENCH_RAW_VARIANTS:-}" ]; then
   raw=(--raw-variants $BENCH_RAW_VARIANTS) autotune=()
 fi
 [ -n "${BENCH_OURS_WARP:-}" ] && warp=(--ours-warp)
+[ -n "${BENCH_NO_OURS:-}" ] && warp+=(--no-ours)
 case "${BENCH_RAW_VARIANTS:-} ${warp[*]}" in
   *warp*) source experiments/warp_parts.sh assemble || exit 1 ;;
 esac
