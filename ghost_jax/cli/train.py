@@ -41,6 +41,8 @@ class TrainTeacher:
     """Data-parallel over this many local devices (envs split, parameters replicated)."""
     cat: bool = False
     """Constraints as Terminations (foot force, joint velocity, torque) as soft dones."""
+    physics: Literal["jax", "warp"] = "jax"
+    """MJX implementation: jax (any device) or warp (MJX-Warp, needs warp-lang; one device)."""
     seed: int = 0
     checkpoint_every: int = 5
     minutes: float | None = None
@@ -82,7 +84,10 @@ def run_config(cmd: TrainTeacher) -> RunConfig:
                               init_log_std=math.log(cmd.init_std)),
         num_bins=cmd.num_bins, cat=cmd.cat,
     )
-    cfg = loop.RunConfig(teacher=teacher, motions=cmd.motions, motion_fps=cmd.fps,
+    from ghost_jax.envs.config import TrackingConfig
+
+    cfg = loop.RunConfig(teacher=teacher, env=TrackingConfig(physics_impl=cmd.physics),
+                         motions=cmd.motions, motion_fps=cmd.fps,
                          seed=cmd.seed, total_steps=cmd.steps,
                          checkpoint_every=cmd.checkpoint_every, max_minutes=cmd.minutes,
                          eval_every=cmd.eval_every if cmd.evaluate else None,

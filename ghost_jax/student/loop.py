@@ -158,10 +158,11 @@ def student_env(
     motions, fps = (motions, fps) if motions else (cfg.motions, cfg.motion_fps)
     teacher_cfg = dataclasses.replace(teacher_cfg,
                                       env=teacher_cfg.env.with_buffer(cfg.student.history))
+    batch = cfg.student.num_envs  # the DAgger rollout's batch (MJX-Warp sizes its contacts by it)
     if motions:
-        env = build_env(dataclasses.replace(teacher_cfg, motion_fps=fps), motions)
+        env = build_env(dataclasses.replace(teacher_cfg, motion_fps=fps), motions, batch)
     else:
-        env = build_env(teacher_cfg)
+        env = build_env(teacher_cfg, num_envs=batch)
     check_latent_fits(latent_cfg, env.lib, cfg.latent_run)
     if tuple(latent_cfg["clips"]) != env.lib.clip_names:
         log("note: the motion AE was trained on other clips; encoding this env's clips with it")

@@ -89,15 +89,22 @@ def run_config_from_dict(d: dict) -> RunConfig:
                         if k not in ("teacher", "env")})
 
 
-def build_env(cfg: RunConfig, motions: tuple[str, ...] | None = None) -> TrackingEnv:
-    if cfg.env.physics_impl != "jax":
-        # MJX-Warp sizes one contact pool per batch, and training, evaluation and DAgger
-        # each vmap the env at their own batch size: not wired through these loops yet.
-        raise ValueError(f"runs train and evaluate on MJX-JAX; physics_impl="
-                         f"{cfg.env.physics_impl!r} is for the env API and benchmark only")
+def build_env(cfg: RunConfig, motions: tuple[str, ...] | None = None,
+              num_envs: int | None = None) -> TrackingEnv:
+    """The run's env on its clips (or ``motions``).
+
+    ``num_envs``: the largest batch it will be vmapped over (default: the teacher's envs, or
+    the clip count where evaluation plays more clips at once). Only MJX-Warp uses it, to size
+    its batch-wide contact pool; a smaller batch always fits.
+    """
+    if cfg.env.physics_impl == "warp" and cfg.devices > 1:
+        raise ValueError("physics_impl='warp' runs on one device: its contact pool is one "
+                         "array for the whole batch, which data-parallel runs would split")
     spec = load_robot(cfg.robot)
     clips = load_clips(spec, cfg.motions if motions is None else motions, cfg.motion_fps)
-    return make_tracking_env(spec, build_library(clips, spec, DEFAULT_FPS), cfg.env)
+    batch = max(num_envs or cfg.teacher.num_envs, len(clips))
+    return make_tracking_env(spec, build_library(clips, spec, DEFAULT_FPS), cfg.env,
+                             num_envs=batch)
 
 
 def checkpoint_tree(state: TrainState) -> dict:

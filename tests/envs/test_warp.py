@@ -63,3 +63,22 @@ def test_warp_feet_carry_the_robot(rollouts):
     assert np.median(total) > 0.5  # standing on its feet: about one body weight
     np.testing.assert_allclose(np.median(total), np.median(ours_jax["foot_force"].sum(-1)),
                                rtol=0.2)
+
+
+def test_teacher_trains_and_evaluates_on_warp(tmp_path):
+    """``ghost-jax train teacher --physics warp``: two PPO iterations, a checkpoint, MJX-Warp
+    evaluation of every built-in clip (the contact pool sized by build_env for 8 envs)."""
+    import json
+
+    from ghost_jax.cli.main import main
+
+    out = tmp_path / "run"
+    rc = main(["train", "teacher", "--out", str(out), "--num-envs", "8", "--steps", "384",
+               "--iterations-per-update", "1", "--hidden", "32", "32", "--network", "mlp",
+               "--physics", "warp", "--eval-every", "0"])
+    assert rc == 0
+    config = json.loads((out / "config.json").read_text())
+    assert config["env"]["physics_impl"] == "warp"
+    result = json.loads((out / "eval.json").read_text())
+    assert len(result["clips"]) == 6
+    assert all(np.isfinite(c["e_mpkpe"]) for c in result["clips"].values())
