@@ -14,6 +14,8 @@
 # (teacher_run.tgz for the default NAME) into $OUT; videos are rendered off the device.
 set -uo pipefail
 source experiments/device_setup.sh  # LOCAL=1: a smoke run here (CPU, installed venv)
+# --physics warp in TEACHER_FLAGS: MJX-Warp from the parts of experiments/warp_parts.sh
+case "${TEACHER_FLAGS:-}" in *"--physics warp"*) source experiments/warp_parts.sh assemble || exit 1 ;; esac
 OUT="${OUT:-$PWD/experiments/results}"
 # shellcheck disable=SC2206  # word-splitting and globbing are the point
 MOTIONS=(${MOTIONS:-.data/J_ShortDance16_JazzWalk.csv.gz})
