@@ -17,10 +17,9 @@ Variants (``VARIANTS``):
   (semi-implicit Euler instead of implicitfast), still at our 5 ms step.
 * ``raw_playground``: Playground's ``G1JoystickFlatTerrain`` MJX model (2 ms, 10 substeps).
 * ``raw_ours_warp``, ``raw_playground_warp``: the first and the last on MJX-Warp
-  (``impl="warp"``, needs ``warp-lang``) instead of MJX-JAX. Warp keeps one contact pool for
-  the whole batch (``naconmax``) and ``njmax`` constraint rows per env; both are sized from the
-  MJX-JAX model's static contact and row counts (``WARP_CONTACT_SLACK`` times), so no contact
-  the JAX backend would see can overflow.
+  (``impl="warp"``, needs ``warp-lang``) instead of MJX-JAX, built by the env's own
+  ``physics.make_physics``: one contact pool for the whole batch and ``njmax`` rows per env,
+  ``WARP_CONTACT_SLACK`` times the MJX-JAX data's static contact and row counts.
 """
 
 from __future__ import annotations
@@ -32,7 +31,7 @@ import jax.numpy as jnp
 import mujoco
 from flax import struct
 
-from ghost_jax.envs.physics import mjx, physics_step
+from ghost_jax.envs.physics import make_physics, mjx, physics_step
 
 VARIANTS = ("raw_ours", "raw_ours_pg_solver", "raw_ours_pg_contacts", "raw_ours_lean",
             "raw_playground")
@@ -75,23 +74,6 @@ def our_model(variant: str) -> tuple[mujoco.MjModel, float, int]:
     return model, 0.25, substeps
 
 
-def _jax_sizes(mj_model: mujoco.MjModel) -> tuple[int, int]:
-    """(contacts, constraint rows) of one env's MJX-JAX data: its static buffer sizes."""
-    data = mjx.make_data(mjx.put_model(mj_model, impl="jax"))
-    return int(data._impl.contact.dist.shape[0]), int(data._impl.efc_J.shape[0])
-
-
-def _quiet_solver_limits(model: mjx.Model) -> mjx.Model:
-    """MJX-Warp prints a line whenever the solver or its line search stops at its iteration
-    budget, which our 4-iteration Newton does by design (as MJX-JAX, which does not print):
-    keep the overflow warnings that matter (contacts, constraint rows), drop those two."""
-    from mujoco.mjx.third_party.mujoco_warp._src.types import OverflowType
-
-    impl = model.opt._impl
-    quiet = int(impl.warn_overflow) & ~int(OverflowType.ITERATIONS | OverflowType.LS_ITERATIONS)
-    return model.replace(opt=model.opt.replace(_impl=impl.replace(warn_overflow=quiet)))
-
-
 class RawPhysicsBench:
     """``reset``/``step``/``describe`` over bare MJX data, for ``bench_env.Job``."""
 
@@ -107,17 +89,15 @@ class RawPhysicsBench:
         else:
             self.mj_model, self.scale, self.substeps = our_model(base)
             self.mjx_model = mjx.put_model(self.mj_model, impl="jax")
-        self.make_data_kwargs: dict[str, int] = {}
         if self.impl == "warp":
             import warp
 
             warp.config.quiet = True  # no per-kernel load lines in the benchmark's log
-            ncon, nefc = _jax_sizes(self.mj_model)
-            self.make_data_kwargs = {
-                "naconmax": int(WARP_CONTACT_SLACK * ncon * num_envs),
-                "njmax": int(WARP_CONTACT_SLACK * nefc),
-            }
-            self.mjx_model = _quiet_solver_limits(mjx.put_model(self.mj_model, impl="warp"))
+        # the env's own constructor (for MJX-Warp: the batch's contact pool, quiet solver)
+        mjx_model, self.base_data = make_physics(self.mj_model, self.impl, num_envs,
+                                                 WARP_CONTACT_SLACK)
+        if self.impl == "warp":
+            self.mjx_model = mjx_model
         key_id = mujoco.mj_name2id(self.mj_model, mujoco.mjtObj.mjOBJ_KEY, "knees_bent")
         self.qpos0 = jnp.asarray(self.mj_model.key_qpos[key_id])
         self.ctrl0 = self.qpos0[7:7 + self.mj_model.nu]
@@ -126,24 +106,23 @@ class RawPhysicsBench:
 
     @property
     def args(self) -> tuple:
-        return (self.mjx_model, self.qpos0, self.ctrl0)
+        # the initial data is an argument: MJX-Warp's batch-wide contact pool is too big to
+        # bake into the executable as a constant
+        return (self.mjx_model, self.base_data, self.qpos0, self.ctrl0)
 
     def reset(self, args: tuple, keys: jax.Array) -> RawState:
-        model, qpos0, ctrl0 = args
-        # MJX-JAX makes data from its model; MJX-Warp from the MjModel, with its buffer sizes.
-        source = self.mj_model if self.impl == "warp" else model
+        model, base_data, qpos0, ctrl0 = args
 
         def one(key: jax.Array) -> mjx.Data:
             noise = 0.05 * jax.random.uniform(key, qpos0[7:].shape, minval=-1.0, maxval=1.0)
-            data = mjx.make_data(source, impl=self.impl, **self.make_data_kwargs)
-            data = data.replace(qpos=qpos0.at[7:].add(noise), ctrl=ctrl0)
+            data = base_data.replace(qpos=qpos0.at[7:].add(noise), ctrl=ctrl0)
             return mjx.forward(model, data)
 
         data = jax.vmap(one)(keys)
         return RawState(data=data, reward=data.qpos[:, 2])
 
     def step(self, args: tuple, state: RawState, actions: jax.Array) -> RawState:
-        model, _, ctrl0 = args
+        model, _, _, ctrl0 = args
         step_one = jax.vmap(lambda d, c: physics_step(model, d, c, self.substeps))
         data = step_one(state.data, ctrl0 + self.scale * actions)
         return RawState(data=data, reward=data.qpos[:, 2])
@@ -152,6 +131,8 @@ class RawPhysicsBench:
         from experiments.env_timing import physics_settings
 
         s = physics_settings(self.mj_model, self.mjx_model, state.data, self.substeps)
-        s.update(env=f"{self.variant}: batched mjx.step only (no task, no reset)",
-                 **self.make_data_kwargs)
+        s.update(env=f"{self.variant}: batched mjx.step only (no task, no reset)")
+        if self.impl == "warp":
+            s.update(naconmax=int(self.base_data._impl.naconmax),
+                     njmax=int(self.base_data._impl.njmax))
         return s
