@@ -65,20 +65,50 @@ def test_warp_feet_carry_the_robot(rollouts):
                                rtol=0.2)
 
 
-def test_teacher_trains_and_evaluates_on_warp(tmp_path):
-    """``ghost-jax train teacher --physics warp``: two PPO iterations, a checkpoint, MJX-Warp
-    evaluation of every built-in clip (the contact pool sized by build_env for 8 envs)."""
-    import json
-
+@pytest.fixture(scope="module")
+def warp_teacher_run(tmp_path_factory):
+    """``ghost-jax train teacher --physics warp``: two PPO iterations and the evaluation."""
     from ghost_jax.cli.main import main
 
-    out = tmp_path / "run"
+    out = tmp_path_factory.mktemp("warp") / "teacher"
     rc = main(["train", "teacher", "--out", str(out), "--num-envs", "8", "--steps", "384",
                "--iterations-per-update", "1", "--hidden", "32", "32", "--network", "mlp",
                "--physics", "warp", "--eval-every", "0"])
     assert rc == 0
-    config = json.loads((out / "config.json").read_text())
+    return out
+
+
+def test_teacher_trains_and_evaluates_on_warp(warp_teacher_run):
+    """A checkpoint and MJX-Warp evaluation of every built-in clip (the contact pool sized by
+    build_env for 8 envs)."""
+    import json
+
+    config = json.loads((warp_teacher_run / "config.json").read_text())
     assert config["env"]["physics_impl"] == "warp"
-    result = json.loads((out / "eval.json").read_text())
+    result = json.loads((warp_teacher_run / "eval.json").read_text())
     assert len(result["clips"]) == 6
     assert all(np.isfinite(c["e_mpkpe"]) for c in result["clips"].values())
+
+
+def test_student_distils_from_a_warp_teacher(warp_teacher_run, tmp_path):
+    """DAgger on the teacher run's MJX-Warp env, at the student's own batch (16 envs, twice
+    the teacher's: build_env sizes the contact pool for it)."""
+    import csv
+
+    from ghost_jax.cli.main import main
+    from ghost_jax.conditioning import MotionAETrainConfig
+    from ghost_jax.conditioning.latent_run import LatentRunConfig, train_latent
+
+    latent = tmp_path / "latent"
+    train_latent(LatentRunConfig(latent_dim=8, window=4, hidden=(32,),
+                                 train=MotionAETrainConfig(steps=5, batch_size=16)),
+                 latent, log=lambda *_: None)
+    out = tmp_path / "student"
+    rc = main(["train", "student", "--teacher", str(warp_teacher_run), "--latent", str(latent),
+               "--out", str(out), "--num-envs", "16", "--rollout-steps", "2",
+               "--num-epochs", "1", "--num-minibatches", "2", "--iterations-per-update", "1",
+               "--width", "32", "--depth", "1", "--diffusion-steps", "10", "--history", "3",
+               "--steps", "64", "--no-evaluate"])
+    assert rc == 0
+    rows = list(csv.DictReader((out / "metrics.csv").open()))
+    assert len(rows) == 2 and all(np.isfinite(float(r["student/loss"])) for r in rows)
