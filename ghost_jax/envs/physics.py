@@ -126,6 +126,7 @@ def _contact_sensor_adr(spec: RobotSpec, model: mujoco.MjModel, first_foot_body:
     found: list[list[int]] = [[], []]
     force: list[list[list[int]]] = [[], []]
     undesired = []
+    feet = set(spec.foot_geom_ids.tolist())
     for p in range(model.npair):
         sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, f"{_SENSOR_PREFIX}{p}")
         if sid < 0:
@@ -134,7 +135,7 @@ def _contact_sensor_adr(spec: RobotSpec, model: mujoco.MjModel, first_foot_body:
         adr = int(model.sensor_adr[sid])
         g1, g2 = int(model.pair_geom1[p]), int(model.pair_geom2[p])
         if not _is_foot_floor(spec, g1, g2):
-            if not {g1, g2} & set(spec.foot_geom_ids.tolist()):
+            if not {g1, g2} & feet:
                 undesired.append(adr)  # a pair with a foot geom off the floor counts as neither
             continue
         foot_geom = g1 if g1 != spec.floor_geom_id else g2
@@ -155,13 +156,8 @@ def physics_ids(spec: RobotSpec, model: mujoco.MjModel) -> PhysicsIds:
     missing = [b for b in spec.end_effectors if b not in tracked]
     if missing or spec.anchor_body not in tracked:
         raise ValueError(f"anchor and end effectors must be tracked bodies; missing {missing}")
-    foot = set(spec.foot_geom_ids.tolist())
-    pairs = [
-        p
-        for p in range(model.npair)
-        if {int(model.pair_geom1[p]), int(model.pair_geom2[p])} & foot
-        and spec.floor_geom_id in (model.pair_geom1[p], model.pair_geom2[p])
-    ]
+    pairs = [p for p in range(model.npair)
+             if _is_foot_floor(spec, int(model.pair_geom1[p]), int(model.pair_geom2[p]))]
     nominal = float(model.pair_friction[pairs[0], 0]) if pairs else 1.0
     first_foot_body = int(model.site_bodyid[spec.feet_site_ids[0]])
     foot_found, foot_force, undesired = _contact_sensor_adr(spec, model, first_foot_body)
