@@ -21,19 +21,24 @@
 #   warm machine (experiments/warp_parts.sh); BENCH_NAME then names the record. With
 #   BENCH_RAW_VARIANTS set, the no-autotune variant of the full env is not timed.
 # BENCH_OURS_WARP=1: also our env on MJX-Warp at every size (ours_warp_* columns; warp as above).
-# BENCH_NO_OURS=1: without our MJX-JAX env (a short call: ours_warp against Playground only).
+# BENCH_NO_OURS=1: without our MJX-JAX env, its no-autotune variant and (unless
+#   BENCH_RAW_VARIANTS names some) the raw-physics variants: a short call of ours_warp
+#   against Playground.
 set -uo pipefail
 
 NO_COMPILE_CACHE=1 source experiments/device_setup.sh  # timed compiles: no XLA cache
 export XLA_PYTHON_CLIENT_MEM_FRACTION="${XLA_PYTHON_CLIENT_MEM_FRACTION:-0.90}"
 
-raw=() autotune=(--no-autotune-variant) ours=()
+raw=(--raw-physics) autotune=(--no-autotune-variant) ours=()
 if [ -n "${BENCH_RAW_VARIANTS:-}" ]; then
   # shellcheck disable=SC2206  # a word list
-  raw=(--raw-variants $BENCH_RAW_VARIANTS) autotune=()
+  raw=(--raw-physics --raw-variants $BENCH_RAW_VARIANTS) autotune=()
 fi
 [ -n "${BENCH_OURS_WARP:-}" ] && ours+=(--ours-warp)
-[ -n "${BENCH_NO_OURS:-}" ] && ours+=(--no-ours)
+if [ -n "${BENCH_NO_OURS:-}" ]; then
+  ours+=(--no-ours) autotune=()
+  [ -n "${BENCH_RAW_VARIANTS:-}" ] || raw=()
+fi
 case "${BENCH_RAW_VARIANTS:-} ${ours[*]}" in
   *warp*) source experiments/warp_parts.sh assemble || exit 1 ;;
 esac
@@ -48,7 +53,7 @@ if [ -n "${BENCH_EXTRAS_ONLY:-}" ]; then name=env_throughput_extras extra=(--ext
 name="${BENCH_NAME:-$name}"
 timeout -s INT "${BENCH_TIMEOUT:-540}" python3 -m experiments.bench_env "${extra[@]}" \
   --num-envs ${BENCH_NUM_ENVS:-1024 4096 8192} --steps 50 --repeats 5 --playground --playground-no-dr \
-  --no-ours-nodr --raw-physics "${raw[@]}" "${autotune[@]}" "${ours[@]}" --compile-workers 8 --time-budget "${BENCH_TIME_BUDGET:-300}" \
+  --no-ours-nodr "${raw[@]}" "${autotune[@]}" "${ours[@]}" --compile-workers 8 --time-budget "${BENCH_TIME_BUDGET:-300}" \
   --out "$OUT/$name.json" 2>&1 | tee "$OUT/bench_env.log"
 rc=${PIPESTATUS[0]}
 

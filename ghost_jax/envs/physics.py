@@ -102,6 +102,10 @@ def tracking_model(spec: RobotSpec) -> mujoco.MjModel:
     """
     mj_spec = mujoco.MjSpec.from_file(str(spec.scene_path))
     model = mj_spec.compile()
+    if np.any(model.geom_contype[:, None] & model.geom_conaffinity[None, :]):
+        # such geoms collide outside the explicit pairs, which the sensors would not see
+        raise ValueError(f"{spec.scene_path}: geoms with contype/conaffinity collide outside "
+                         "<contact><pair>; tracking_model senses explicit pairs only")
 
     def name(geom: int) -> str:
         return mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, geom)
@@ -236,7 +240,7 @@ def randomized_model(model: mjx.Model, ids: PhysicsIds, dr: DomainSample) -> mjx
     )
 
 
-def make_physics(mj_model: mujoco.MjModel, impl: str = "jax", num_envs: int = 1,
+def make_physics(mj_model: mujoco.MjModel, impl: str = "jax", num_envs: int | None = None,
                  contact_slack: float = 1.5) -> tuple[mjx.Model, mjx.Data]:
     """(MJX model, one env's initial data) on MJX-JAX or MJX-Warp.
 
@@ -253,11 +257,16 @@ def make_physics(mj_model: mujoco.MjModel, impl: str = "jax", num_envs: int = 1,
         return jax_model, jax_data
     if impl != "warp":
         raise ValueError(f"unknown MJX implementation {impl!r}")
+    if num_envs is None or num_envs < 1:
+        # a pool sized for fewer envs than are vmapped drops contacts with only a warning
+        raise ValueError("MJX-Warp sizes one contact pool for the whole batch: pass num_envs, "
+                         "the number of envs every vmap over this model covers (all axes)")
     try:
         import warp  # noqa: F401
         from mujoco.mjx.third_party.mujoco_warp._src.types import OverflowType
     except ImportError as err:
-        raise ImportError("physics_impl='warp' needs warp-lang (pip install warp-lang)") from err
+        raise ImportError("physics_impl='warp' needs warp-lang: pip install "
+                          "'ghost-jax[warp]' (warp-lang==1.18.0, mujoco-mjx's pin)") from err
     ncon = int(jax_data._impl.contact.dist.shape[0])
     nefc = int(jax_data._impl.efc_J.shape[0])
     model = mjx.put_model(mj_model, impl="warp")

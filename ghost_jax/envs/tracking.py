@@ -373,12 +373,13 @@ TERMINATION_METRICS = (
 
 def make_tracking_env(
     spec: RobotSpec, lib: MotionLibrary, cfg: TrackingConfig = TrackingConfig(),
-    num_envs: int = 1,
+    num_envs: int | None = None,
 ) -> TrackingEnv:
     """Build the env for ``spec``'s robot tracking the clips of ``lib``.
 
-    ``num_envs``: the batch the env will be vmapped over. Only MJX-Warp
-    (``cfg.physics_impl="warp"``) needs it, to size its batch-wide contact pool.
+    ``num_envs``: the batch the env will be vmapped over (all vmap axes together). MJX-Warp
+    (``cfg.physics_impl="warp"``) needs it, to size its batch-wide contact pool; MJX-JAX
+    ignores it.
     """
     mj_model = tracking_model(spec)
     substeps = round(cfg.control_dt / mj_model.opt.timestep)

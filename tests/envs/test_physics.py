@@ -127,3 +127,25 @@ def test_mjx_contact_summary_matches_its_constraint_forces(robot):
     assert want.sum() > 0
     np.testing.assert_allclose(np.asarray(force), want, rtol=1e-4, atol=1e-3)
     assert float(undesired) == want_undesired
+
+
+def test_tracking_model_refuses_collisions_outside_pairs(robot, monkeypatch):
+    """A geom colliding through contype/conaffinity would be simulated but not sensed."""
+    spec = robot[0]
+    load = mujoco.MjSpec.from_file
+
+    def with_colliding_geoms(path: str) -> mujoco.MjSpec:
+        s = load(path)
+        for g in s.geoms[:2]:
+            g.contype, g.conaffinity = 1, 1
+        return s
+
+    monkeypatch.setattr(mujoco.MjSpec, "from_file", with_colliding_geoms)
+    with pytest.raises(ValueError, match="contype/conaffinity"):
+        tracking_model(spec)
+
+
+def test_warp_needs_the_batch_size(robot):
+    """MJX-Warp's contact pool is one array for the batch: no silent default size."""
+    with pytest.raises(ValueError, match="pass num_envs"):
+        make_physics(robot[1], "warp")
