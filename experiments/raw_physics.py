@@ -84,20 +84,20 @@ class RawPhysicsBench:
             from experiments import playground_g1
 
             env, info = playground_g1.load_env(num_envs, jax.random.PRNGKey(1))
-            self.mj_model, self.mjx_model = playground_g1.model_settings(env)
+            self.mj_model, own_model = playground_g1.model_settings(env)
             self.scale, self.substeps = 0.5, int(info["substeps"])
         else:
             self.mj_model, self.scale, self.substeps = our_model(base)
-            self.mjx_model = mjx.put_model(self.mj_model, impl="jax")
+            own_model = None
         if self.impl == "warp":
             import warp
 
             warp.config.quiet = True  # no per-kernel load lines in the benchmark's log
         # the env's own constructor (for MJX-Warp: the batch's contact pool, quiet solver)
-        mjx_model, self.base_data = make_physics(self.mj_model, self.impl, num_envs,
-                                                 WARP_CONTACT_SLACK)
-        if self.impl == "warp":
-            self.mjx_model = mjx_model
+        self.mjx_model, self.base_data = make_physics(self.mj_model, self.impl, num_envs,
+                                                      WARP_CONTACT_SLACK)
+        if own_model is not None and self.impl == "jax":
+            self.mjx_model = own_model  # Playground on MJX-JAX: its env's own MJX model
         key_id = mujoco.mj_name2id(self.mj_model, mujoco.mjtObj.mjOBJ_KEY, "knees_bent")
         self.qpos0 = jnp.asarray(self.mj_model.key_qpos[key_id])
         self.ctrl0 = self.qpos0[7:7 + self.mj_model.nu]
