@@ -8,7 +8,8 @@ factorisations that do not depend on each other (the Newton solver's and implici
 ``cho_factor``), and XLA's concurrency-optimised schedule starts both at once; with as many of
 them as pool threads (two on a 2-core machine), every thread waits and the program hangs at
 0% CPU (seen from 64 vmapped envs up; ``tests/test_xla_cpu.py`` has a 12-line reproducer).
-The flag only changes the order XLA:CPU schedules independent ops in; GPU programs ignore it.
+The flag only changes the order XLA:CPU schedules independent ops in; GPU programs ignore it
+(jaxlib 0.11.2 and its CUDA plugin know the option, so XLA_FLAGS stays valid there).
 Set the option yourself in ``XLA_FLAGS`` to override it, and import ghost_jax before any JAX
 computation for it to take effect.
 """
