@@ -168,8 +168,9 @@ def features_to_clip(
     """A joint-space clip from per-frame features ``(T, F)`` (layout ``feature_slices``).
 
     Joint angles and root height are read directly; roll and pitch come from the gravity
-    direction in the root frame; yaw and the horizontal root position are integrated
-    (trapezoidal) from the heading-frame velocities, starting at the origin facing +x.
+    direction in the root frame; yaw (from the world-z angular velocity and the roll rate) and
+    the horizontal root position are integrated (trapezoidal) from the heading-frame
+    velocities, starting at the origin facing +x.
     """
     s = feature_slices(num_joints, num_bodies)
     f = np.asarray(features, np.float64)
@@ -178,7 +179,9 @@ def features_to_clip(
     pitch = np.arcsin(np.clip(g[:, 0], -1.0, 1.0))
     roll = np.arctan2(-g[:, 1], -g[:, 2])
     dt = 1.0 / fps
-    yaw_rate = f[:, s["root_ang_vel"]][:, 2]
+    # ZYX Euler rates: the world-z angular velocity is dyaw/dt - droll/dt * sin(pitch).
+    roll_rate = np.gradient(np.unwrap(roll), dt) if len(f) > 1 else np.zeros(len(f))
+    yaw_rate = f[:, s["root_ang_vel"]][:, 2] + roll_rate * np.sin(pitch)
     yaw = np.concatenate([[0.0], np.cumsum(0.5 * (yaw_rate[1:] + yaw_rate[:-1]) * dt)])
     vel_h = f[:, s["root_lin_vel"]]
     cos, sin = np.cos(yaw), np.sin(yaw)

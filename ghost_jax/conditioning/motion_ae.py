@@ -9,8 +9,8 @@ the root. The layout is given by ``feature_slices``:
 
 with velocities in the heading frame, gravity in the root frame, and body positions relative to
 the root, in the heading frame. The control step t is encoded from the window of frames
-t .. t+W-1 of its clip (W = 8 at 50 Hz by default, 0.16 s ahead). Windows never cross a clip
-boundary: near the end of a clip the last frame is repeated.
+t .. t+W-1 of its clip (W = 8 at 50 Hz by default: 0.16 s of motion, reaching 0.14 s ahead).
+Windows never cross a clip boundary: near the end of a clip the last frame is repeated.
 
 The model is a small VAE with MLPs: encoder (W·F -> hidden -> 2L) gives the posterior mean
 and log-variance, decoder (L -> hidden -> W·F) gives the window back (a "motion preview").

@@ -139,9 +139,16 @@ def init_proprio_norm(size: int) -> NormState:
     return norm.replace(std_eps=jnp.float32(norm.std_eps))
 
 
+# Floor of the proprio std (the motion AE's feature floor): with β = 0 the zero-initialised
+# student acts 0 throughout the first rollout, so every last-action feature is exactly 0 there;
+# brax's default floor (1e-6) would then scale the next rollout's actions of about 0.02 to 2e4.
+PROPRIO_STD_FLOOR = 1e-2
+
+
 def update_proprio_norm(norm: NormState, proprio: jax.Array) -> NormState:
-    """``norm`` with a batch of raw proprio (M, H·P) added (Welford; brax's ``update``)."""
-    return running_statistics.update(norm, proprio)
+    """``norm`` with a batch of raw proprio (M, H·P) added (Welford; brax's ``update``), each
+    feature's std at least ``PROPRIO_STD_FLOOR``."""
+    return running_statistics.update(norm, proprio, std_min_value=PROPRIO_STD_FLOOR)
 
 
 def normalize_proprio(norm: NormState, proprio: jax.Array) -> jax.Array:

@@ -7,6 +7,7 @@ import json
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from ghost_jax.cli.main import main
 from ghost_jax.conditioning import MotionAETrainConfig, encode_library, motion_features
@@ -17,7 +18,11 @@ from ghost_jax.conditioning.latent_run import (
     load_latent_run,
     train_latent,
 )
+from ghost_jax.motion.clip import MotionClip
 from ghost_jax.motion.formats import load_motion
+from ghost_jax.motion.kinematics import rotation_to_wxyz
+from ghost_jax.motion.library import DEFAULT_FPS, build_library
+from ghost_jax.robots import load_robot
 
 STEPS = 6
 
@@ -73,6 +78,24 @@ def test_features_to_clip_inverts_the_features():
     np.testing.assert_allclose(out.root_pos[:, :2], xy, atol=1e-3)
     dots = np.abs(np.sum(out.root_quat * np.asarray(frames.root_quat), axis=-1))
     assert np.all(dots > 1 - 1e-4)
+
+
+def test_features_to_clip_heading_of_a_tilted_turn():
+    """A root that turns while pitched and rolling: the heading comes back within 1e-3 rad (the
+    world-z rate alone, without the roll-rate term of ZYX Euler rates, drifts 0.11 rad here)."""
+    spec = load_robot("g1")
+    fps = 60.0
+    t = np.arange(0.0, 3.0, 1.0 / fps)
+    euler = np.stack([0.8 * t, 0.3 + 0.1 * np.sin(t), 0.25 * np.sin(2 * t)], axis=-1)  # ZYX
+    quat = rotation_to_wxyz(Rotation.from_euler("ZYX", euler))
+    root = np.stack([0.3 * t, 0.1 * t, np.full_like(t, 0.75)], axis=-1)
+    joints = np.tile(spec.default_joint_pos, (len(t), 1))
+    lib = build_library([MotionClip("tilted_turn", "test", fps, root, quat, joints)], spec,
+                        DEFAULT_FPS)
+    out = features_to_clip(np.asarray(motion_features(lib)), spec.num_joints,
+                           len(lib.tracked_bodies), lib.fps, "x")
+    dots = np.abs(np.sum(out.root_quat * np.asarray(lib.clip_frames(0).root_quat), axis=-1))
+    assert np.max(2 * np.arccos(np.clip(dots, 0.0, 1.0))) < 1e-3
 
 
 def test_bad_run_dirs(tmp_path, latent_run):

@@ -17,6 +17,7 @@ from ghost_jax.motion.library import build_library
 from ghost_jax.nets.actor_critic import NetworkConfig, make_actor_critic
 from ghost_jax.robots import load_robot
 from ghost_jax.student.dagger import (
+    PROPRIO_STD_FLOOR,
     StudentConfig,
     init_proprio_norm,
     make_dagger,
@@ -86,6 +87,18 @@ def test_inputs_and_act_without_an_update(setup):
     np.testing.assert_array_equal(np.asarray(a1), np.asarray(a2))  # same seeds and step
     a3 = dagger.act(params, norm, latent, proprio, state.seeds, 8)
     assert not np.allclose(np.asarray(a1), np.asarray(a3))  # another step: other noise
+
+
+def test_a_feature_constant_in_the_first_rollout_keeps_a_std_floor():
+    """With β = 0 the untrained student acts exactly 0 in its first rollout, so its last-action
+    features are all 0 there; the next rollout's small actions must stay small inputs."""
+    rng = np.random.default_rng(0)
+    batch = np.concatenate([rng.normal(size=(32, 2)), np.zeros((32, 1))], axis=1)
+    norm = update_proprio_norm(init_proprio_norm(3), jnp.asarray(batch, jnp.float32))
+    assert float(norm.std[2]) == pytest.approx(PROPRIO_STD_FLOOR)
+    assert float(norm.std[0]) == pytest.approx(np.std(batch[:, 0]), rel=1e-4)  # no floor hit
+    x = normalize_proprio(norm, jnp.asarray([0.0, 0.0, 0.02]))
+    assert float(x[2]) == pytest.approx(0.02 / PROPRIO_STD_FLOOR)  # 2, not 2e4
 
 
 @pytest.mark.slow
