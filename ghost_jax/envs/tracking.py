@@ -46,7 +46,7 @@ from ghost_jax.envs.rewards import (
     tracking_reward_terms,
 )
 from ghost_jax.eval.metrics import STEP_METRICS, step_metrics
-from ghost_jax.motion.library import CLIP_END_TOL, MotionLibrary, frame_at
+from ghost_jax.motion.library import CLIP_END_TOL, MotionLibrary, bin_edges, frame_at
 from ghost_jax.robots.spec import RobotSpec
 
 
@@ -126,18 +126,20 @@ class TrackingEnv:
         num_bins = params.start_bin_probs.shape[-1]
         b = jax.random.choice(k_bin, num_bins, p=params.start_bin_probs[clip])
         u = jax.random.uniform(k_time)
-        # Bin b covers frames [b·L/K, (b+1)·L/K) of a clip of L frames (see start_bin); the
-        # last reachable start leaves at least one control step of motion.
-        length = self.lib.clip_length[clip].astype(jnp.float32)
-        t = (b + u) / num_bins * length / self.lib.fps
+        # Bin b holds frames [⌈b·L/K⌉, ⌈(b+1)·L/K⌉) of a clip of L frames (bin_edges, the
+        # sampler's; see start_bin); the last reachable start leaves one control step of motion.
+        lo, hi = bin_edges(self.lib.clip_length[clip], num_bins)
+        t = (lo[b] + u * (hi[b] - lo[b])) / self.lib.fps
         latest = jnp.maximum(self.lib.clip_duration(clip) - self.cfg.control_dt, 0.0)
         return clip.astype(jnp.int32), jnp.minimum(t, latest)
 
     def start_bin(self, clip: jax.Array, t: jax.Array, num_bins: int) -> jax.Array:
-        """The start bin (of ``num_bins``) that holds reference time ``t`` of ``clip``."""
-        length = self.lib.clip_length[clip].astype(jnp.float32)
-        b = jnp.floor(t * self.lib.fps * num_bins / length).astype(jnp.int32)
-        return jnp.clip(b, 0, num_bins - 1)
+        """The start bin (of ``num_bins``) that holds the frame at reference time ``t`` of
+        ``clip``: bin k holds frames [⌈k·L/K⌉, ⌈(k+1)·L/K⌉) (``bin_edges``, the sampler's), so a
+        failure lands in a bin that holds frames, also in a clip of fewer than K frames."""
+        length = self.lib.clip_length[clip]
+        frame = jnp.clip(jnp.floor(t * self.lib.fps).astype(jnp.int32), 0, length - 1)
+        return jnp.clip(frame * num_bins // length, 0, num_bins - 1)
 
     def reset(self, key: jax.Array, params: TrackingParams) -> EnvState:
         """A new episode from a sampled reference state (with reset noise and DR)."""

@@ -198,6 +198,23 @@ def frame_at(lib: MotionLibrary, clip: jax.Array, t: jax.Array) -> MotionFrame:
     )
 
 
+def bin_edges(clip_lengths: jax.Array, num_bins: int) -> tuple[jax.Array, jax.Array]:
+    """Integer frame range ``[lo, hi)`` of each of a clip's K start bins (the adaptive
+    sampler's bins; the env draws start times and records failures with them).
+
+    Args:
+      clip_lengths: (...,) frames per clip.
+      num_bins: K.
+
+    Returns:
+      ``(lo, hi)``, each (..., K): ``lo_k = ⌈k·L/K⌉``, ``hi_k = lo_{k+1}``.
+    """
+    length = jnp.asarray(clip_lengths, jnp.int32)[..., None]
+    k = jnp.arange(num_bins + 1, dtype=jnp.int32)
+    edges = (k * length + num_bins - 1) // num_bins  # ⌈k·L/K⌉
+    return edges[..., :-1], edges[..., 1:]
+
+
 def sample(lib: MotionLibrary, key: jax.Array) -> tuple[jax.Array, jax.Array]:
     """A uniformly random clip and a uniform time inside it: (clip int32 (), t float32 () s)."""
     key_clip, key_time = jax.random.split(key)

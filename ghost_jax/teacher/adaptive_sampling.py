@@ -23,6 +23,8 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from ghost_jax.motion.library import bin_edges  # the bins' frames, shared with the env
+
 Scalar = float | jax.Array
 
 
@@ -62,22 +64,6 @@ class SamplerState:
     clip_failures: jax.Array  # (C,) EMA of the failure rate of episodes of each clip
     end_counts: jax.Array  # (C, K) int32 episodes ended in each bin
     fail_counts: jax.Array  # (C, K) int32 of those, failures
-
-
-def bin_edges(clip_lengths: jax.Array, num_bins: int) -> tuple[jax.Array, jax.Array]:
-    """Integer frame range ``[lo, hi)`` of every bin.
-
-    Args:
-      clip_lengths: (...,) frames per clip.
-      num_bins: K.
-
-    Returns:
-      ``(lo, hi)``, each (..., K): ``lo_k = ⌈k·L/K⌉``, ``hi_k = lo_{k+1}``.
-    """
-    length = jnp.asarray(clip_lengths, jnp.int32)[..., None]
-    k = jnp.arange(num_bins + 1, dtype=jnp.int32)
-    edges = (k * length + num_bins - 1) // num_bins  # ⌈k·L/K⌉
-    return edges[..., :-1], edges[..., 1:]
 
 
 def _uniform(mask: jax.Array) -> jax.Array:

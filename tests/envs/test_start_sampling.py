@@ -8,6 +8,8 @@ physics runs: the draw compiles in a second.
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -16,10 +18,10 @@ import pytest
 from ghost_jax.envs.config import TrackingConfig, default_params
 from ghost_jax.envs.tracking import make_tracking_env
 from ghost_jax.motion.builtin import builtin_clips
-from ghost_jax.motion.library import build_library
+from ghost_jax.motion.library import bin_edges, build_library
 from ghost_jax.robots import load_robot
 from ghost_jax.teacher import SamplerParams, init_sampler
-from ghost_jax.teacher.adaptive_sampling import bin_edges, clip_probs, start_probs
+from ghost_jax.teacher.adaptive_sampling import clip_probs, start_probs
 
 K = 4
 N = 20_000
@@ -84,8 +86,8 @@ def test_heavy_bin_and_uniform_time_inside_it(env, draw):
     clip, t, b = map(np.asarray, draw(jax.random.key(1), _params(env, one, w)))
     assert np.all(clip == 0)
     np.testing.assert_allclose(np.bincount(b, minlength=K) / N, w[0], atol=0.015)  # σ ≈ 0.003
-    length = float(env.lib.clip_length[0]) / float(env.lib.fps)
-    inside = t[b == 0] / (length / K)  # position inside bin 0, in [0, 1)
+    _, hi = bin_edges(env.lib.clip_length[0], K)  # bin 0: frames [0, hi_0)
+    inside = t[b == 0] * float(env.lib.fps) / float(hi[0])  # position inside bin 0, in [0, 1)
     np.testing.assert_allclose(np.histogram(inside, bins=5, range=(0, 1))[0] / N, 0.14,
                                atol=0.01)
 
@@ -107,3 +109,29 @@ def test_clip_draw_follows_clip_probs(env, draw):
     np.testing.assert_allclose(probs[1], 0.5 + 0.5 / c, rtol=1e-6)
     clip, _, _ = draw(jax.random.key(3), _params(env, probs, np.full((c, K), 1 / K)))
     np.testing.assert_allclose(np.bincount(np.asarray(clip), minlength=c) / N, probs, atol=0.015)
+
+
+def test_a_clip_shorter_than_its_bins():
+    """10 frames in 20 bins: every other bin is empty (no frame starts in it). Draws and
+    failures land only in bins that hold frames, whatever the time inside a frame."""
+    spec = load_robot("g1")
+    clip = builtin_clips(spec)[0]
+    n = 10
+    short = dataclasses.replace(clip, name="short", root_pos=clip.root_pos[:n],
+                                root_quat=clip.root_quat[:n], joint_pos=clip.joint_pos[:n])
+    lib = build_library([short], spec, clip.fps)
+    assert int(lib.clip_length[0]) == n
+    short_env = make_tracking_env(spec, lib, TrackingConfig())
+    lo, hi = map(np.asarray, bin_edges(lib.clip_length, 20))
+    full = hi[0] > lo[0]
+    assert full.sum() == n
+    frames = np.arange(n)
+    for offset in (0.25, 0.5, 0.75):  # the failing case was frame 3.5 -> empty bin 7
+        times = jnp.asarray((frames + offset) / lib.fps, jnp.float32)
+        k = np.asarray(short_env.start_bin(jnp.zeros(n, jnp.int32), times, 20))
+        assert np.all(full[k]) and np.all((lo[0, k] <= frames) & (frames < hi[0, k]))
+    params = default_params(1, 20).replace(
+        start_bin_probs=jnp.asarray(full / full.sum(), jnp.float32)[None])
+    keys = jax.random.split(jax.random.key(4), 2000)
+    c, t = jax.vmap(short_env.sample_start, in_axes=(0, None))(keys, params)
+    assert np.all(full[np.asarray(short_env.start_bin(c, t, 20))])

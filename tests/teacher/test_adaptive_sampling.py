@@ -6,9 +6,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ghost_jax.motion.library import bin_edges
 from ghost_jax.teacher import SamplerParams, adaptive_sampling, init_sampler
 from ghost_jax.teacher.adaptive_sampling import (
-    bin_edges,
     clip_probs,
     sampler_metrics,
     start_probs,
