@@ -4,10 +4,14 @@ Hyperparameters are split in two: ``PPOHyper`` is a pytree of traced scalars (a 
 ``vmap`` over it), ``PPOLossConfig`` holds the static switches that change the graph.
 
 Conventions (as rsl_rl, which RoboGhost trains with): the value loss is the plain squared error
-(no ½) and, with clipping, ``max((V − R)², (V_clip − R)²)``; advantages are normalised per
-minibatch with the population std; the entropy of the state-independent Gaussian is summed over
-action dimensions; the KL that drives the adaptive learning rate is the exact
-``KL(π_old ‖ π_new)`` of the diagonal Gaussians, measured on the minibatch before the update.
+(no ½) and, with clipping, ``max((V − R)², (V_clip − R)²)``; the entropy of the
+state-independent Gaussian is summed over action dimensions; the KL that drives the adaptive
+learning rate is the exact ``KL(π_old ‖ π_new)`` of the diagonal Gaussians, measured on the
+minibatch before the update. Two differences from rsl_rl's defaults, kept because the GPU
+teacher runs in BENCHMARKS.md used them: advantages are normalised per minibatch with the
+population std (rsl_rl: once over the rollout, unbiased std), and a KL of exactly 0 (the first
+minibatch of an iteration, still on-policy) raises the rate like any KL below target/2 (rsl_rl
+also requires KL > 0).
 """
 
 from __future__ import annotations
@@ -94,7 +98,8 @@ def adaptive_kl_lr(
     lr: Scalar, kl: Scalar, target: Scalar, lo: Scalar = 1e-5, hi: Scalar = 1e-2,
     factor: float = 1.5,
 ) -> jax.Array:
-    """rsl_rl's rule: ``kl > 2·target → lr/1.5``; ``kl < target/2 → lr·1.5``; clip to [lo, hi]."""
+    """rsl_rl's rule: ``kl > 2·target → lr/1.5``; ``kl < target/2 → lr·1.5`` (rsl_rl: and
+    ``kl > 0``; see the module docstring); clip to [lo, hi]."""
     lr = jnp.asarray(lr)
     new = jnp.where(kl > 2.0 * target, lr / factor, jnp.where(kl < 0.5 * target, lr * factor, lr))
     return jnp.clip(new, lo, hi)
