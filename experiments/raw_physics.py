@@ -93,11 +93,11 @@ class RawPhysicsBench:
             import warp
 
             warp.config.quiet = True  # no per-kernel load lines in the benchmark's log
-        # the env's own constructor (for MJX-Warp: the batch's contact pool, quiet solver)
-        self.mjx_model, self.base_data = make_physics(self.mj_model, self.impl, num_envs,
-                                                      WARP_CONTACT_SLACK)
-        if own_model is not None and self.impl == "jax":
-            self.mjx_model = own_model  # Playground on MJX-JAX: its env's own MJX model
+        if own_model is not None and self.impl == "jax":  # Playground's own MJX model
+            self.mjx_model, self.base_data = own_model, mjx.make_data(own_model)
+        else:  # the env's constructor (for MJX-Warp: the batch's contact pool, quiet solver)
+            self.mjx_model, self.base_data = make_physics(self.mj_model, self.impl, num_envs,
+                                                          WARP_CONTACT_SLACK)
         key_id = mujoco.mj_name2id(self.mj_model, mujoco.mjtObj.mjOBJ_KEY, "knees_bent")
         self.qpos0 = jnp.asarray(self.mj_model.key_qpos[key_id])
         self.ctrl0 = self.qpos0[7:7 + self.mj_model.nu]
