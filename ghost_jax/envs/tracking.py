@@ -63,6 +63,7 @@ class TrackingInfo:
     key: jax.Array
     clip: jax.Array  # () int32
     time: jax.Array  # () float32
+    start_time: jax.Array  # () float32, reference time at reset, s
     step: jax.Array  # () int32, control steps since reset
     last_action: jax.Array  # (J,)
     history: jax.Array  # (H_buf, P) proprio frames, newest first (cfg.buffer_frames)
@@ -190,6 +191,7 @@ class TrackingEnv:
             key=k_info,
             clip=clip,
             time=jnp.float32(t),
+            start_time=jnp.float32(t),
             step=jnp.int32(0),
             last_action=jnp.zeros(self.num_joints),
             history=jnp.tile(proprio, (self.cfg.buffer_frames, 1)),
@@ -224,8 +226,11 @@ class TrackingEnv:
         # leaves MJX-Warp's batch-wide contact pool alone)
         data = data.where(is_nan, jax.tree.map(jnp.zeros_like, data))
 
-        t = info.time + self.cfg.control_dt
-        info = info.replace(key=key, time=t, step=info.step + 1, next_push=next_push)
+        # from the step count, not a running float32 sum (that drifts, and a clip could end a
+        # control step late): the MuJoCo runner's rule
+        step = info.step + 1
+        t = info.start_time + step.astype(jnp.float32) * self.cfg.control_dt
+        info = info.replace(key=key, time=t, step=step, next_push=next_push)
         ref = frame_at(self.lib, info.clip, t)
         robot = robot_kinematics(self.ids, data)
         anchor = self.ids.anchor_index

@@ -24,8 +24,9 @@ from ghost_jax.robots.spec import RobotSpec
 DEFAULT_FPS = 50.0
 MIN_FRAMES = 2
 # A clip is over once the playback time reaches its duration less this (s): the rule of the MJX
-# env, the MuJoCo runner and ``MotionLibrary.clip_control_steps``.
-CLIP_END_TOL = 1e-6
+# env, the MuJoCo runner and ``MotionLibrary.clip_control_steps``. Above float32's rounding of
+# ``start + k * control_dt`` (about 1e-5 s at a minute) and far below a control step.
+CLIP_END_TOL = 1e-4
 
 
 @struct.dataclass

@@ -118,6 +118,27 @@ def test_clip_end_is_a_time_out_with_bootstrap_obs(setup):
     assert float(out.metrics["episode/length"].min()) == 1.0
 
 
+def test_clip_played_from_its_start_ends_at_its_control_step_count(setup):
+    """Played from t = 0 with terminations off, every clip times out exactly at
+    ``clip_control_steps`` (what the MuJoCo runner and completion count): the reference time
+    comes from the step count, not from a float32 running sum that can miss the end."""
+    _, lib, env, params, _, step, reset_at = setup
+    clips = jnp.arange(N, dtype=jnp.int32)
+    expected = np.asarray(lib.clip_control_steps(env.cfg.control_dt))[:N]
+    off = params.termination.replace(anchor_height=1e6, anchor_gravity_z=1e6,
+                                     end_effector_height=1e6, body_pos_error=1e6)
+    free = params.replace(termination=off)
+    state = reset_at(env, jax.random.split(jax.random.PRNGKey(6), N), free, clips,
+                     jnp.zeros(N))
+    first_truncation = np.zeros(N, int)
+    for k in range(1, int(expected.max()) + 1):
+        state = step(env, state, jnp.zeros((N, env.action_size)), free)
+        assert float(state.termination.max()) == 0.0
+        hit = (np.asarray(state.truncation) > 0) & (first_truncation == 0)
+        first_truncation[hit] = k
+    np.testing.assert_array_equal(first_truncation, expected)
+
+
 def test_compiled_once(setup):
     _, _, env, params, reset, step, _ = setup
     # A second call with new values (same shapes) must not retrace: assert_max_traces(n=1).
