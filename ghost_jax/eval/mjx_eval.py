@@ -89,6 +89,9 @@ def summarize(records: dict, clip_names: tuple[str, ...],
     for what, labels in (("categories", categories), ("clip_steps", clip_steps)):
         if labels is not None and len(labels) != len(clip_names):
             raise ValueError(f"{len(labels)} {what} for {len(clip_names)} clips")
+    if len(set(clip_names)) != len(clip_names):
+        raise ValueError(f"clip names repeat in {clip_names}: results are keyed by name "
+                         "(build_library makes them unique)")
     rec = {k: np.asarray(v) for k, v in records.items()}
     done = rec["done"] > 0
     num_steps = done.shape[0]

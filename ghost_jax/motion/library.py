@@ -108,6 +108,22 @@ class MotionLibrary:
         return jax.tree.map(lambda x: x[start : start + length], self.frames)
 
 
+def unique_names(names: Sequence[str]) -> tuple[str, ...]:
+    """``names`` with each repeat suffixed by its occurrence (``walk``, ``walk#2``, ...), so that
+    per-clip results keyed by name keep one row per clip (a clip listed twice, or two files of
+    one name in different folders)."""
+    used: set[str] = set()
+    out = []
+    for name in names:
+        candidate, k = name, 1
+        while candidate in used:
+            k += 1
+            candidate = f"{name}#{k}"
+        used.add(candidate)
+        out.append(candidate)
+    return tuple(out)
+
+
 def build_library(
     clips: Sequence[MotionClip], spec: RobotSpec, fps: float = DEFAULT_FPS
 ) -> MotionLibrary:
@@ -153,7 +169,7 @@ def build_library(
         clip_start=jnp.asarray(starts),
         clip_length=jnp.asarray(lengths_np),
         fps=float(fps),
-        clip_names=tuple(c.name for c in clips),
+        clip_names=unique_names([c.name for c in clips]),
         clip_texts=tuple(c.text for c in clips),
         clip_sources=tuple(c.source for c in clips),
         tracked_bodies=spec.tracked_bodies,

@@ -50,6 +50,8 @@ def test_summarize_without_categories_and_bad_count():
         summarize(_records(), ("a", "b", "c"), ("x", "y"))
     with pytest.raises(ValueError, match="2 clip_steps for 3 clips"):
         summarize(_records(), ("a", "b", "c"), clip_steps=(4, 4))
+    with pytest.raises(ValueError, match="clip names repeat"):  # rows would collapse
+        summarize(_records(), ("a", "b", "a"))
 
 
 def test_completion_is_the_played_fraction_of_each_clip():

@@ -17,7 +17,7 @@ from ghost_jax.motion.kinematics import (
     rotation_to_wxyz,
     wxyz_to_rotation,
 )
-from ghost_jax.motion.library import build_library, frame_at, sample
+from ghost_jax.motion.library import build_library, frame_at, sample, unique_names
 from ghost_jax.robots import load_robot
 
 
@@ -136,3 +136,11 @@ def test_fk_matches_publisher(spec, shared_data_dir):
         assert np.median(dv) < 2e-3
         dq = np.abs(kin.joint_vel[inner] - ref["joint_vel"][inner])
         assert np.median(dq) < 1e-3
+
+
+def test_repeated_clip_names_are_made_unique(spec):
+    """A clip listed twice keeps two rows in per-clip results, keyed by name."""
+    clips = [make_builtin_clip(spec, n) for n in ("stand", "squat", "stand", "stand")]
+    lib = build_library(clips, spec)
+    assert lib.clip_names == ("stand", "squat", "stand#2", "stand#3")
+    assert unique_names(("a", "a#2", "a")) == ("a", "a#2", "a#3")
