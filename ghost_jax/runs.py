@@ -10,8 +10,9 @@ from __future__ import annotations
 
 import csv
 import json
+import re
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from types import TracebackType
@@ -102,13 +103,33 @@ def compile_in_background(jitted: Any, *args: Any) -> Future:
     return future
 
 
-def write_eval(run_dir: Path, result: dict, iteration: int, env_steps: int, **extra: Any
-               ) -> dict:
-    """Write an evaluation ``result`` (``mjx_eval.summarize`` format) as ``run_dir/eval.json``
-    with the run, its iteration and env steps (and ``extra`` fields); returns what it wrote."""
+def file_tag(parts: Mapping[str, Any]) -> str:
+    """``key<value>`` pairs joined by ``_``, in file-name characters (``friction_scale0.5``)."""
+    text = "_".join(f"{k}{v:g}" if isinstance(v, float) else f"{k}{v}" for k, v in parts.items())
+    return re.sub(r"[^A-Za-z0-9._+-]", "-", text)
+
+
+def eval_file_name(motions: Sequence[str] = (), noise: float = 0.0) -> str:
+    """``eval.json`` for the run's own clips without latent noise (what training writes and
+    sim-to-sim compares with), else ``eval_<tag>.json`` (``eval_walk+2_noise0.2.json``), so an
+    evaluation of other motions or under noise never replaces the run's result."""
+    tag: dict[str, Any] = {}
+    if motions:
+        stem = Path(motions[0]).name.split(".")[0]
+        tag[stem] = f"+{len(motions) - 1}" if len(motions) > 1 else ""
+    if noise:
+        tag["noise"] = float(noise)
+    return f"eval_{file_tag(tag)}.json" if tag else "eval.json"
+
+
+def write_eval(run_dir: Path, result: dict, iteration: int, env_steps: int,
+               name: str = "eval.json", **extra: Any) -> dict:
+    """Write an evaluation ``result`` (``mjx_eval.summarize`` format) as ``run_dir/name``
+    (``eval_file_name``) with the run, its iteration and env steps (and ``extra`` fields);
+    returns what it wrote."""
     result = {**result, "run": str(run_dir), "iteration": int(iteration),
               "env_steps": int(env_steps), **extra}
-    (Path(run_dir) / "eval.json").write_text(json.dumps(result, indent=1))
+    (Path(run_dir) / name).write_text(json.dumps(result, indent=1))
     return result
 
 

@@ -34,6 +34,8 @@ class Play:
     """policy.npz / student.npz, or a teacher or student run directory (exported on the fly)."""
     motion: str = "stand"
     """A built-in clip name or a motion file."""
+    motion_fps: float | None = None
+    """Frame rate of a motion file that carries none (default: the run's, recorded at export)."""
     video: Path | None = None
     """Write an mp4 (or .gif) with the reference as a translucent ghost."""
     viewer: bool = False
@@ -57,11 +59,14 @@ class SimEval:
     policy_or_run: Annotated[Path, tyro.conf.Positional]
     motions: tuple[str, ...] = ()
     """Built-in clip names or motion files; empty: the run's motions / the built-in set."""
+    motion_fps: float | None = None
+    """Frame rate of motion files that carry none (default: the run's, recorded at export)."""
     sim: Literal["mujoco"] = "mujoco"
     json: bool = False
     """Print the result as JSON."""
     out: Path | None = None
-    """Report folder (sim2sim.json + sim2sim.png); default: next to the policy."""
+    """Report folder (sim2sim.json + sim2sim.png, or sim2sim_<perturbation>_seed<k>.* when
+    perturbed); default: next to the policy."""
     push_interval: float | None = None
     """Seconds between random root velocity kicks (off by default)."""
     friction_scale: float = 1.0
@@ -95,9 +100,10 @@ def resolve_policy(policy_or_run: Path):
     from ghost_jax.export import read_policy
 
     path = Path(policy_or_run)
-    if path.is_dir():
-        out = Path(tempfile.mkdtemp(prefix="ghost_jax_export_")) / "policy.npz"
-        return read_policy(export_run(path, out).path)
+    if path.is_dir():  # loaded whole, so the file goes with its folder; named by its run
+        with tempfile.TemporaryDirectory(prefix="ghost_jax_export_") as tmp:
+            pf = read_policy(export_run(path, Path(tmp) / "policy.npz").path)
+        return dataclasses.replace(pf, path=path)
     return read_policy(path)
 
 
@@ -107,6 +113,11 @@ def _motions(pf, motions: tuple[str, ...]) -> tuple[str, ...]:
         return motions
     stored = tuple(m for m in pf.source.get("motions", ()) if m != "builtin")
     return stored
+
+
+def _motion_fps(pf, fps: float | None) -> float | None:
+    """An explicit frame rate, else the one the run read its motion files at (export)."""
+    return fps if fps is not None else pf.source.get("motion_fps")
 
 
 def run_export(cmd: Export) -> int:
@@ -131,7 +142,7 @@ def run_play(cmd: Play) -> int:
     from ghost_jax.robots import load_robot
 
     pf = resolve_policy(cmd.policy)
-    clips = load_clips(load_robot(pf.robot), (cmd.motion,))
+    clips = load_clips(load_robot(pf.robot), (cmd.motion,), _motion_fps(pf, cmd.motion_fps))
     runner = mujoco_sim.MujocoRunner(pf, mujoco_sim.motion_library(clips, pf.robot))
     from ghost_jax.eval.video import NoGLBackend, record, view
 
@@ -153,15 +164,17 @@ def run_play(cmd: Play) -> int:
     steps = len(rec["done"])
     term = rec["termination"] > 0
     first = int(term.argmax()) + 1 if term.any() else None
-    print(f"{clips[0].name}: {steps} steps, E_mpkpe {rec['error/mpkpe'].mean():.3f} m, "
-          f"E_mpjpe {rec['error/mpjpe'].mean():.3f} rad, "
-          + (f"terminated at step {first} ({rec['cause']})" if first else "no termination"))
+    alive = slice(0, first or steps)  # errors up to the first termination, as the evaluation
+    print(f"{clips[0].name}: {steps} steps, E_mpkpe {rec['error/mpkpe'][alive].mean():.3f} m, "
+          f"E_mpjpe {rec['error/mpjpe'][alive].mean():.3f} rad"
+          + (f" (to the termination), terminated at step {first} ({rec['cause']})" if first
+             else ", no termination"))
     return 0
 
 
 def run_sim_eval(cmd: SimEval) -> int:
     from ghost_jax.eval import mujoco_sim
-    from ghost_jax.eval.report import result_lines, write_report
+    from ghost_jax.eval.report import report_name, result_lines, write_report
     from ghost_jax.motion.library import load_clips
     from ghost_jax.robots import load_robot
 
@@ -170,14 +183,15 @@ def run_sim_eval(cmd: SimEval) -> int:
         push_interval=cmd.push_interval, friction_scale=cmd.friction_scale,
         mass_scale=cmd.mass_scale, obs_noise=cmd.obs_noise, action_latency=cmd.action_latency,
         seed=cmd.seed)
-    clips = load_clips(load_robot(pf.robot), _motions(pf, cmd.motions))
+    clips = load_clips(load_robot(pf.robot), _motions(pf, cmd.motions),
+                       _motion_fps(pf, cmd.motion_fps))
     result = mujoco_sim.evaluate_mujoco(pf, clips, perturb)
     src = Path(cmd.policy_or_run)
-    mjx = _mjx_overall(src, result)
+    mjx = _mjx_overall(src, pf, result)
     if mjx is not None:
         result["mjx_overall"] = mjx
     out = cmd.out if cmd.out is not None else (src if src.is_dir() else src.parent)
-    files = write_report(result, out)
+    files = write_report(result, out, report_name(perturb))
     if cmd.json:
         print(json.dumps({k: v for k, v in result.items() if k != "series"}, indent=1))
         return 0
@@ -189,17 +203,21 @@ def run_sim_eval(cmd: SimEval) -> int:
     return 0
 
 
-def _mjx_overall(src: Path, result: dict) -> dict | None:
-    """The MJX ``eval.json`` overall of a run directory, when it covers the same clips."""
-    path = src / "eval.json" if src.is_dir() else None
-    if path is None or not path.is_file():
+def _mjx_overall(src: Path, pf, result: dict) -> dict | None:
+    """The MJX ``eval.json`` overall of the policy's run (``src`` if a run directory, else
+    the run it was exported from, else the policy's folder), when it covers the same clips at
+    the same iteration."""
+    runs = [src] if src.is_dir() else [Path(pf.source.get("run_dir", src.parent)), src.parent]
+    path = next((r / "eval.json" for r in runs if (r / "eval.json").is_file()), None)
+    if path is None or result["perturbed"]:
         return None
     try:
         mjx = json.loads(path.read_text())
     except json.JSONDecodeError:
         return None
-    same = set(mjx.get("clips", {})) == set(result["clips"])
-    return mjx.get("overall") if same and not result["perturbed"] else None
+    same = (set(mjx.get("clips", {})) == set(result["clips"])
+            and mjx.get("iteration") == pf.source.get("iteration", mjx.get("iteration")))
+    return mjx.get("overall") if same else None
 
 
 def wants_mujoco(argv: list[str]) -> bool:

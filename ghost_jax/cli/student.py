@@ -117,7 +117,7 @@ def run_train_student(cmd: TrainStudent) -> int:
 
 def run_eval_student(cmd: EvalStudent) -> int:
     from ghost_jax.eval.report import result_lines
-    from ghost_jax.runs import read_run_config, run_kind, write_eval
+    from ghost_jax.runs import eval_file_name, read_run_config, run_kind, write_eval
     from ghost_jax.student import evaluate, loop
 
     kind = run_kind(read_run_config(cmd.run_dir))
@@ -126,8 +126,9 @@ def run_eval_student(cmd: EvalStudent) -> int:
     run = loop.load_student_run(cmd.run_dir, cmd.motions, cmd.fps, log=_stderr)
     result = evaluate.evaluate_student(run.env, run.dagger, run.params, run.proprio_norm,
                                        run.latents, cmd.noise)
+    name = eval_file_name(cmd.motions, cmd.noise)
     result = write_eval(cmd.run_dir, result, run.iteration,
-                        run.iteration * run.cfg.steps_per_iteration, noise=cmd.noise)
+                        run.iteration * run.cfg.steps_per_iteration, name, noise=cmd.noise)
     sweep = None
     if cmd.noise_sweep:
         sweep = evaluate.noise_sweep(run.env, run.dagger, run.params, run.proprio_norm,
@@ -137,7 +138,7 @@ def run_eval_student(cmd: EvalStudent) -> int:
     if cmd.json:
         print(json.dumps({"eval": result, "noise_sweep": sweep} if sweep else result, indent=1))
         return 0
-    print("\n".join(result_lines(result, where=f"eval.json in {cmd.run_dir}")))
+    print("\n".join(result_lines(result, where=f"{name} in {cmd.run_dir}")))
     if sweep:
         for r in sweep["results"]:
             o = r["overall"]

@@ -60,6 +60,9 @@ class Eval:
 
     run_dir: Annotated[Path, tyro.conf.Positional]
     motions: tuple[str, ...] = ()
+    """Motions to evaluate instead of the run's (written to eval_<tag>.json, not eval.json)."""
+    fps: float | None = None
+    """Frame rate of --motions files that carry none (default: the run's --fps)."""
     json: bool = False
 
 
@@ -124,26 +127,28 @@ def run_eval(cmd: Eval) -> int:
 
     from ghost_jax.eval.mjx_eval import evaluate
     from ghost_jax.eval.report import result_lines
-    from ghost_jax.runs import read_run_config, run_kind, write_eval
+    from ghost_jax.runs import eval_file_name, read_run_config, run_kind, write_eval
     from ghost_jax.teacher import loop
 
     if run_kind(read_run_config(cmd.run_dir)) == "student":
         from ghost_jax.cli import student
 
         return student.run_eval_student(student.EvalStudent(cmd.run_dir, cmd.motions,
-                                                            json=cmd.json))
+                                                            cmd.fps, json=cmd.json))
     cfg, teacher, state, env = loop.load_run(cmd.run_dir)
     if cmd.motions:
-        env = loop.build_env(cfg, cmd.motions)
+        fps = cmd.fps if cmd.fps is not None else cfg.motion_fps
+        env = loop.build_env(dataclasses.replace(cfg, motion_fps=fps), cmd.motions)
 
     def policy(obs: jax.Array) -> jax.Array:
         return teacher.policy(state.ppo.params, state.actor_norm, obs)
 
     iteration = int(state.iteration)
+    name = eval_file_name(cmd.motions)
     result = write_eval(cmd.run_dir, evaluate(env, policy), iteration,
-                        iteration * cfg.teacher.steps_per_iteration)
+                        iteration * cfg.teacher.steps_per_iteration, name)
     if cmd.json:
         print(json.dumps(result, indent=1))
     else:
-        print("\n".join(result_lines(result, where=f"eval.json in {cmd.run_dir}")))
+        print("\n".join(result_lines(result, where=f"{name} in {cmd.run_dir}")))
     return 0

@@ -23,6 +23,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import warnings
+import zlib
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -131,8 +132,6 @@ class MujocoRunner:
             pf.robot, self.cfg, self.actor_spec)
         noise = default_params(1).obs_noise
         self.noise = {k: jnp.float32(perturb.obs_noise * v) for k, v in noise.items()}
-        self.rng = np.random.default_rng(perturb.seed)
-        self.key = jax.random.PRNGKey(perturb.seed)
         self.push_every = (None if perturb.push_interval is None else
                            max(1, round(perturb.push_interval / pf.control_dt)))
         self.reset(0)
@@ -145,6 +144,7 @@ class MujocoRunner:
         if p.mass_scale != 1.0:
             m.body_mass[1:] *= p.mass_scale
             m.body_inertia[1:] *= p.mass_scale
+            mujoco.mj_setConst(m, mujoco.MjData(m))  # subtree masses, inverse weights
 
     # ------------------------------------------------------------------ state
     def clip_duration(self, clip: int | None = None) -> float:
@@ -190,7 +190,11 @@ class MujocoRunner:
     def reset(self, clip: int, t: float = 0.0) -> np.ndarray:
         """Start ``clip`` at reference time ``t`` (``reset_at`` without noise); the first obs."""
         self.clip, self.time, self.start_time, self.steps = int(clip), float(t), float(t), 0
-        self.noise_rng = np.random.default_rng((self.perturb.seed, self.clip))
+        # seeded by clip name: a clip's result does not depend on the clips before it
+        name = zlib.crc32(self.lib.clip_names[self.clip].encode())
+        self.noise_rng = np.random.default_rng((self.perturb.seed, name))  # student x_T
+        self.rng = np.random.default_rng((self.perturb.seed, name, 1))  # pushes
+        self.key = jax.random.fold_in(jax.random.PRNGKey(self.perturb.seed), name)  # obs noise
         d = self.data
         mujoco.mj_resetData(self.model, d)
         root_pos, root_quat, joint_pos, qvel = reference_state(

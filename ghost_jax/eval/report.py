@@ -11,10 +11,15 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ghost_jax.eval.metrics import FAIL_MPKPE
+from ghost_jax.runs import file_tag
+
+if TYPE_CHECKING:
+    from ghost_jax.eval.mujoco_sim import Perturbation
 
 
 def _metrics_text(r: dict) -> str:
@@ -106,6 +111,14 @@ def plot_summary(result: dict, path: str | os.PathLike, worst: int = 3) -> Path:
     return path
 
 
+def report_name(perturb: Perturbation) -> str:
+    """``sim2sim`` for the unperturbed evaluation, else ``sim2sim_<changed settings>_seed<k>``
+    (``sim2sim_friction_scale0.5_seed0``), so reports of different perturbations sit side by
+    side."""
+    changed = perturb.changed()
+    return f"sim2sim_{file_tag({**changed, 'seed': perturb.seed})}" if changed else "sim2sim"
+
+
 def write_report(result: dict, out_dir: str | os.PathLike, name: str = "sim2sim"
                  ) -> dict[str, Path]:
     """Write ``out_dir/{name}.json`` (the result) and ``out_dir/{name}.png``; returns both."""
@@ -117,4 +130,4 @@ def write_report(result: dict, out_dir: str | os.PathLike, name: str = "sim2sim"
     return {"json": json_path, "png": png}
 
 
-__all__ = ["plot_summary", "result_lines", "worst_clips", "write_report"]
+__all__ = ["plot_summary", "report_name", "result_lines", "worst_clips", "write_report"]

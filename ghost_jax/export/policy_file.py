@@ -105,12 +105,20 @@ class PolicyFile:
         return ObsSpec.from_dict(self.actor_spec)
 
     def tracking_config(self):
-        """The training env's ``TrackingConfig`` (imports JAX)."""
+        """The training env's ``TrackingConfig`` (imports JAX); ``PolicyFileError`` for
+        settings this version of the env does not know (a file from another version)."""
         from ghost_jax.envs.config import TrackingConfig
 
         cfg = dict(self.env_config)
+        unknown = sorted(set(cfg) - {f.name for f in dataclasses.fields(TrackingConfig)})
+        if unknown:
+            raise PolicyFileError(f"{self.path or 'policy'}: env settings {', '.join(unknown)} "
+                                  "are unknown to this version of ghost_jax")
         cfg["future_steps"] = tuple(cfg["future_steps"])
-        return TrackingConfig(**cfg)
+        try:
+            return TrackingConfig(**cfg)
+        except ValueError as err:
+            raise PolicyFileError(f"{self.path or 'policy'}: env settings: {err}") from err
 
 
 def _arrays(pf: PolicyFile) -> dict[str, np.ndarray]:
@@ -327,7 +335,7 @@ def policy_file_from_run(run_dir: str | os.PathLike) -> PolicyFile:
         source={"run_dir": str(run_dir.resolve()), "checkpoint": int(step),
                 "iteration": iteration,
                 "env_steps": iteration * cfg.teacher.steps_per_iteration,
-                "motions": list(cfg.motions) or ["builtin"]},
+                "motions": list(cfg.motions) or ["builtin"], "motion_fps": cfg.motion_fps},
     )
 
 

@@ -29,6 +29,7 @@ import dataclasses
 import json
 import os
 import time
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -244,18 +245,22 @@ def library_latents(sf: StudentFile, lib: Any) -> np.ndarray:
 def export_student(run_dir: str | os.PathLike, out_path: str | os.PathLike) -> StudentFile:
     """Export a student run's newest checkpoint (and its teacher and MotionAE) to one file."""
     from ghost_jax.conditioning.latent_run import load_latent_run
-    from ghost_jax.student.loop import load_student_run
+    from ghost_jax.student.loop import check_teacher_iteration, load_student_run
 
     run_dir = Path(run_dir)
     run = load_student_run(run_dir, log=lambda _: None)
     ae, ae_params = load_latent_run(Path(run.cfg.latent_run))
     out_path = Path(out_path)
     teacher = policy_file_from_run(run.cfg.teacher_run)
+    check_teacher_iteration(run.cfg, int(teacher.source["iteration"]),
+                            log=lambda m: warnings.warn(m, stacklevel=2))
     arch = StudentArch.from_config(run.cfg.student, run.env.action_size)
     source = {"run_dir": str(run_dir.resolve()), "iteration": run.iteration,
               "env_steps": run.iteration * run.cfg.steps_per_iteration,
               "teacher_run": run.cfg.teacher_run, "latent_run": run.cfg.latent_run,
-              "motions": list(run.cfg.motions) or teacher.source.get("motions", [])}
+              "motions": list(run.cfg.motions) or teacher.source.get("motions", []),
+              "motion_fps": (run.cfg.motion_fps if run.cfg.motions
+                             else teacher.source.get("motion_fps"))}
     sf = build_student_file(teacher, arch, run.params, ae, ae_params, float(run.env.lib.fps),
                             source, history=run.cfg.student.history,
                             proprio_norm=run.proprio_norm)

@@ -67,6 +67,8 @@ class StudentRunConfig:
       total_steps: environment steps (rounded up to whole updates).
       checkpoint_every: updates between checkpoints; keep: checkpoints kept.
       max_minutes: wall-clock budget of this call (checkpoint, then stop).
+      teacher_iteration: the teacher checkpoint's iteration this run distils from (recorded
+        by its first call; a later call or an export says so when the teacher moved on).
     """
 
     student: StudentConfig
@@ -79,6 +81,7 @@ class StudentRunConfig:
     checkpoint_every: int = 5
     keep: int = 3
     max_minutes: float | None = None
+    teacher_iteration: int | None = None
 
     @property
     def steps_per_iteration(self) -> int:
@@ -140,6 +143,18 @@ def config_from_dict(d: dict) -> StudentRunConfig:
                                                            "motions": tuple(rest["motions"])})
 
 
+def check_teacher_iteration(cfg: StudentRunConfig, newest: int, log: Log = print) -> int:
+    """The teacher iteration to record: ``cfg``'s, or ``newest`` (the teacher run's newest
+    checkpoint) for a new run; says so when the teacher trained on after this run began."""
+    if cfg.teacher_iteration is None:
+        return newest
+    if newest != cfg.teacher_iteration:
+        log(f"note: the teacher run {cfg.teacher_run} trained on since this student began: "
+            f"distilled from its iteration {cfg.teacher_iteration}, its newest checkpoint is "
+            f"iteration {newest}")
+    return cfg.teacher_iteration
+
+
 def _teacher_config(cfg: StudentRunConfig) -> RunConfig:
     return run_config_from_dict(expect_kind(Path(cfg.teacher_run), "teacher"))
 
@@ -155,7 +170,10 @@ def student_env(
     if latent_cfg["robot"] != teacher_cfg.robot:
         raise ValueError(f"{cfg.latent_run}: latent run for robot {latent_cfg['robot']!r}, "
                          f"the teacher run is for {teacher_cfg.robot!r}")
-    motions, fps = (motions, fps) if motions else (cfg.motions, cfg.motion_fps)
+    if not motions:
+        motions, fps = cfg.motions, cfg.motion_fps
+    elif fps is None:  # other files at the rate this run's (or its teacher's) were read at
+        fps = cfg.motion_fps if cfg.motions else teacher_cfg.motion_fps
     teacher_cfg = dataclasses.replace(teacher_cfg,
                                       env=teacher_cfg.env.with_buffer(cfg.student.history))
     batch = cfg.student.num_envs  # the DAgger rollout's batch (MJX-Warp sizes its contacts by it)
@@ -258,6 +276,8 @@ def train_student(
     teacher_cfg = _teacher_config(cfg)
     env, latents = student_env(cfg, teacher_cfg, log=log)
     _, teacher, teacher_state, _ = load_run(Path(cfg.teacher_run))
+    cfg = dataclasses.replace(cfg, teacher_iteration=check_teacher_iteration(
+        cfg, int(teacher_state.iteration), log))
 
     def teacher_policy(params: tuple, obs: jax.Array) -> jax.Array:
         return teacher.policy(*params, obs)

@@ -263,6 +263,25 @@ def test_cli_play_and_sim_eval(tmp_path, capsys):
     printed = json.loads(capsys.readouterr().out)
     assert printed["sim"] == "mujoco" and set(printed["clips"]["stand"]) == SUMMARY_KEYS
     assert printed["perturbed"] == {"push_interval": 0.5} and "series" not in printed
-    assert (out / "sim2sim.json").is_file() and (out / "sim2sim.png").is_file()
+    # named after the perturbation, so it sits beside the unperturbed report
+    name = "sim2sim_push_interval0.5_seed0"
+    assert (out / f"{name}.json").is_file() and (out / f"{name}.png").is_file()
+    # Unperturbed, the report carries the MJX eval.json found beside the policy (same clips).
+    mjx = {"success": 1.0, "e_mpjpe": 0.1, "e_mpkpe": 0.2}
+    (tmp_path / "eval.json").write_text(json.dumps({"clips": {"stand": {}}, "overall": mjx}))
+    assert main(["eval", str(path), "--sim", "mujoco", "--motions", "stand", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["mjx_overall"] == mjx
+    assert (tmp_path / "sim2sim.json").is_file()
     assert main(["play", str(tmp_path / "missing.npz")]) == 2
     assert "no such policy file" in capsys.readouterr().err
+
+
+def test_perturbed_clip_does_not_depend_on_the_clips_before_it():
+    """Pushes and observation noise are seeded per clip: squat's perturbed result is the same
+    whether or not stand was played first."""
+    spec = load_robot("g1")
+    pf = _policy(TrackingConfig())
+    perturb = Perturbation(push_interval=0.1, obs_noise=1.0)
+    both = evaluate_mujoco(pf, load_clips(spec, ("stand", "squat")), perturb, max_steps=15)
+    alone = evaluate_mujoco(pf, load_clips(spec, ("squat",)), perturb, max_steps=15)
+    assert both["series"]["squat"] == alone["series"]["squat"]

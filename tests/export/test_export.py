@@ -6,6 +6,7 @@ observation size), so nothing here compiles an environment.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -213,6 +214,13 @@ def test_bad_files_raise_clear_errors(tmp_path, g1_policy):
         assert str(path) in msg, name
         assert words in msg, (name, msg)
 
+    def future_setting(m):  # a file written by another version of the env
+        m["env_config"]["terrain"] = "rough"
+
+    newer = load_policy_file(_rewrite(good, tmp_path / "e.npz", future_setting))
+    with pytest.raises(PolicyFileError, match="env settings terrain are unknown"):
+        newer.tracking_config()
+
 
 def test_export_from_run_dir(tmp_path, g1_policy):
     """A run directory (config.json + orbax checkpoint) exports to the same actor."""
@@ -227,7 +235,7 @@ def test_export_from_run_dir(tmp_path, g1_policy):
 
     run = tmp_path / "run"
     cfg = loop.RunConfig(teacher=TeacherConfig(num_envs=4, network=config_from_dict(cfg_net)),
-                         env=TrackingConfig(future_steps=(1, 3)))
+                         env=TrackingConfig(future_steps=(1, 3)), motion_fps=60.0)
     run.mkdir()
     (run / "config.json").write_text(json.dumps(loop.run_config_to_dict(cfg)))
     saved = {"ppo": {"params": params, "step": jnp.int32(7)},
@@ -239,6 +247,7 @@ def test_export_from_run_dir(tmp_path, g1_policy):
     out = export_policy(run, tmp_path / "exported.npz")
     loaded = load_policy_file(tmp_path / "exported.npz")
     assert out.source["iteration"] == 12 and loaded.source["env_steps"] == 12 * 4 * 24
+    assert loaded.source["motion_fps"] == 60.0  # play/eval read the run's CSVs at its rate
     obs = np.random.default_rng(5).normal(size=(4, pf.obs_size)).astype(np.float32)
     np.testing.assert_allclose(loaded.policy()(obs), pf.policy()(obs), atol=1e-6)
     from ghost_jax.cli.main import main
@@ -250,3 +259,20 @@ def test_export_from_run_dir(tmp_path, g1_policy):
         (tmp_path / "empty").mkdir()
         (tmp_path / "empty" / "config.json").write_text((run / "config.json").read_text())
         export_policy(tmp_path / "empty", tmp_path / "x.npz")
+
+
+def test_play_reads_a_csv_at_the_rate_recorded_at_export(tmp_path, g1_policy, capsys):
+    """A G1 CSV carries no frame rate: ``play`` takes the one the run trained with."""
+    from ghost_jax.cli.main import main
+    from ghost_jax.motion.builtin import make_builtin_clip
+
+    pf, _, _, _ = g1_policy
+    clip = make_builtin_clip(load_robot("g1"), "stand")
+    rows = np.concatenate([clip.root_pos, clip.root_quat[:, [1, 2, 3, 0]], clip.joint_pos],
+                          axis=1)[:12]  # root xyz, quat xyzw, 29 joints
+    csv = tmp_path / "stand.csv"
+    csv.write_text("\n".join(",".join(f"{v:.6f}" for v in r) for r in rows) + "\n")
+    path = save_policy_file(dataclasses.replace(pf, source={"motion_fps": 60.0}),
+                            tmp_path / "p.npz")
+    assert main(["play", str(path), "--motion", str(csv), "--steps", "2"]) == 0
+    assert "stand: 2 steps" in capsys.readouterr().out

@@ -128,6 +128,7 @@ def test_train_interrupt_resume(student_run):
     config = json.loads((run / "config.json").read_text())
     assert config["kind"] == "student" and config["student"]["num_envs"] == 4
     assert config["student"]["history"] == 3 and config["student"]["normalize_proprio"]
+    assert config["teacher_iteration"] == 0  # the teacher checkpoint it distils from
     rows = list(csv.DictReader((run / "metrics.csv").open()))
     assert [int(float(r["iteration"])) for r in rows] == [1, 2]
     assert [float(r["student/beta"]) for r in rows] == [0.5, 0.25]  # the schedule continued
@@ -199,3 +200,14 @@ def test_bad_inputs(runs, student_run, tmp_path, capsys):
     assert capsys.readouterr().err.strip().endswith("no such run directory")
     assert main(["student", "eval", str(root / "teacher")]) == 2
     assert "evaluate it with ghost-jax eval" in capsys.readouterr().err
+
+
+def test_a_teacher_that_trained_on_is_reported():
+    cfg = loop.StudentRunConfig(student=StudentConfig(), teacher_run="t", latent_run="l")
+    notes = []
+    assert loop.check_teacher_iteration(cfg, 40, notes.append) == 40  # a new run records it
+    recorded = dataclasses.replace(cfg, teacher_iteration=40)
+    assert loop.check_teacher_iteration(recorded, 40, notes.append) == 40 and not notes
+    assert loop.check_teacher_iteration(recorded, 70, notes.append) == 40
+    assert notes == ["note: the teacher run t trained on since this student began: distilled "
+                     "from its iteration 40, its newest checkpoint is iteration 70"]
