@@ -27,6 +27,9 @@ MIN_FRAMES = 2
 # env, the MuJoCo runner and ``MotionLibrary.clip_control_steps``. Above float32's rounding of
 # ``start + k * control_dt`` (about 1e-5 s at a minute) and far below a control step.
 CLIP_END_TOL = 1e-4
+# ``frame_at`` holds the last pose at rest from this many frames past a clip's last frame (a
+# margin over float32 rounding, so the last frame itself keeps its velocities).
+HELD_TOL_FRAMES = 0.01
 
 
 @struct.dataclass
@@ -180,11 +183,16 @@ def frame_at(lib: MotionLibrary, clip: jax.Array, t: jax.Array) -> MotionFrame:
     """The reference of ``clip`` at time ``t`` seconds, interpolated between frames.
 
     Positions, velocities and joint angles are interpolated linearly, orientations by slerp.
-    ``t`` is clamped to the clip, so the last frame holds after the clip ends. Broadcasts over
-    matching leading shapes of ``clip`` and ``t`` (scalars give one frame).
+    ``t`` is clamped to the clip, so the last pose holds after the clip ends, at rest: its
+    velocities are zero there (a future frame the actor sees past the end, the bootstrap
+    observation of a clip-end time-out). Broadcasts over matching leading shapes of ``clip``
+    and ``t`` (scalars give one frame).
     """
     length = lib.clip_length[clip]
-    x = jnp.clip(t * lib.fps, 0.0, (length - 1).astype(jnp.float32))
+    last = (length - 1).astype(jnp.float32)
+    x_raw = t * lib.fps
+    moving = (x_raw <= last + HELD_TOL_FRAMES).astype(jnp.float32)
+    x = jnp.clip(x_raw, 0.0, last)
     i0 = jnp.floor(x).astype(jnp.int32)
     i1 = jnp.minimum(i0 + 1, length - 1)
     w = x - i0
@@ -201,17 +209,20 @@ def frame_at(lib: MotionLibrary, clip: jax.Array, t: jax.Array) -> MotionFrame:
         ww = w.reshape(w.shape + (1,) * (a.ndim - 1 - w.ndim))
         return gmath.slerp(a, b, ww)
 
+    def vel(a: jax.Array, b: jax.Array) -> jax.Array:
+        return lerp(a, b) * moving.reshape(moving.shape + (1,) * (a.ndim - moving.ndim))
+
     return MotionFrame(
         root_pos=lerp(f0.root_pos, f1.root_pos),
         root_quat=slerp(f0.root_quat, f1.root_quat),
-        root_lin_vel=lerp(f0.root_lin_vel, f1.root_lin_vel),
-        root_ang_vel=lerp(f0.root_ang_vel, f1.root_ang_vel),
+        root_lin_vel=vel(f0.root_lin_vel, f1.root_lin_vel),
+        root_ang_vel=vel(f0.root_ang_vel, f1.root_ang_vel),
         joint_pos=lerp(f0.joint_pos, f1.joint_pos),
-        joint_vel=lerp(f0.joint_vel, f1.joint_vel),
+        joint_vel=vel(f0.joint_vel, f1.joint_vel),
         body_pos=lerp(f0.body_pos, f1.body_pos),
         body_quat=slerp(f0.body_quat, f1.body_quat),
-        body_lin_vel=lerp(f0.body_lin_vel, f1.body_lin_vel),
-        body_ang_vel=lerp(f0.body_ang_vel, f1.body_ang_vel),
+        body_lin_vel=vel(f0.body_lin_vel, f1.body_lin_vel),
+        body_ang_vel=vel(f0.body_ang_vel, f1.body_ang_vel),
     )
 
 

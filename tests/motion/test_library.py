@@ -83,6 +83,20 @@ def test_frame_at_interpolates_between_frames(lib):
     np.testing.assert_allclose(last.root_pos, lib.frames.root_pos[end])
 
 
+
+def test_past_the_end_the_last_pose_is_at_rest(spec):
+    """A clip that ends moving (a steady spin): its last frame keeps its velocities, the pose
+    held past the end has none."""
+    spin = build_library([_spin_clip(spec)], spec)
+    duration = spin.clip_duration(jnp.int32(0))
+    at_end = jax.jit(frame_at)(spin, jnp.int32(0), duration)
+    np.testing.assert_allclose(at_end.root_ang_vel[2], 1.5, rtol=1e-3)
+    held = jax.jit(frame_at)(spin, jnp.int32(0), duration + 0.1)
+    np.testing.assert_allclose(held.root_quat, at_end.root_quat, atol=1e-6)
+    for name in ("root_lin_vel", "root_ang_vel", "joint_vel", "body_lin_vel", "body_ang_vel"):
+        np.testing.assert_array_equal(getattr(held, name), 0.0)
+
+
 def test_sample_stays_inside_clips(lib):
     keys = jax.random.split(jax.random.PRNGKey(0), 512)
     clips, times = jax.jit(jax.vmap(sample, in_axes=(None, 0)))(lib, keys)
