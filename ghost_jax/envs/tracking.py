@@ -298,12 +298,14 @@ class TrackingEnv:
         """CaT constraints (3,), each normalised so that > 0 is a violation.
 
         foot force / (factor·weight) - 1; max |q̇| / limit - 1; max demanded PD torque
-        |kp (q* - q) - kd q̇| / (fraction·τmax) - 1.
+        |kp (q* - q) - kd q̇| / (fraction·τmax) - 1, with q* the target as MuJoCo applies it
+        (clamped to the actuator's control range, the joint range).
         """
         c = params.constraints
         q, qd = data.qpos[self.ids.qpos_adr], data.qvel[self.ids.dof_adr]
-        torque = jnp.abs(self.kp * (ctrl - q) - self.kd * qd) / (c.torque_fraction *
-                                                                 self.torque_limit)
+        target = jnp.clip(ctrl, self.joint_range[:, 0], self.joint_range[:, 1])
+        torque = jnp.abs(self.kp * (target - q) - self.kd * qd) / (c.torque_fraction *
+                                                                   self.torque_limit)
         return jnp.stack([
             jnp.max(foot_force) / (c.foot_force_factor * self.body_weight) - 1.0,
             jnp.max(jnp.abs(qd)) / c.joint_velocity_limit - 1.0,

@@ -139,6 +139,30 @@ def test_clip_played_from_its_start_ends_at_its_control_step_count(setup):
     np.testing.assert_array_equal(first_truncation, expected)
 
 
+def test_cat_torque_uses_the_target_as_mujoco_clamps_it(setup):
+    """The CaT torque constraint: max |kp (q* - q) - kd q̇| / (fraction·τmax) - 1 with q* clamped
+    to the actuators' control range (= joint range), checked by hand on a saturating action."""
+    _, _, env, params, reset, step, _ = setup
+    state = reset(env, jax.random.split(jax.random.PRNGKey(7), N), params)
+    # The ankle roll's target, 5 action units up, lies far past its range (the unclamped
+    # target would demand 1.25 x its torque limit; the clamped one 0.15 x).
+    spec = setup[0]
+    j = spec.joint_names.index("left_ankle_roll_joint")
+    action = jnp.zeros((N, env.action_size)).at[:, j].set(env.cfg.action_clip)
+    out = step(env, state, action, params)
+    assert float(out.done.max()) == 0.0  # one step: the stepped data is this episode's
+    ctrl = np.asarray(env.default_joint_pos + env.action_scale * action[0])
+    lo, hi = np.asarray(env.joint_range).T
+    assert ctrl[j] > hi[j] + 0.5
+    q = np.asarray(out.data.qpos)[:, np.asarray(env.ids.qpos_adr)]
+    qd = np.asarray(out.data.qvel)[:, np.asarray(env.ids.dof_adr)]
+    c = params.constraints
+    torque = np.abs(np.asarray(env.kp) * (np.clip(ctrl, lo, hi) - q) - np.asarray(env.kd) * qd)
+    expected = (torque / (c.torque_fraction * np.asarray(env.torque_limit))).max(axis=1) - 1
+    np.testing.assert_allclose(np.asarray(out.constraints)[:, 2], expected, rtol=1e-4,
+                               atol=1e-5)
+
+
 def test_compiled_once(setup):
     _, _, env, params, reset, step, _ = setup
     # A second call with new values (same shapes) must not retrace: assert_max_traces(n=1).
