@@ -2,13 +2,15 @@
 # MJX-Warp on the device machine: the warp-lang wheel (149 MB) is larger than the 64 MiB a
 # device call carries, and the device image has no warp. So it travels in two parts over two
 # calls on one warm machine (ignored paths a call carried stay there while the machine is
-# warm, 30 s after a call):
+# warm, 30 s after a call). Part a is small enough to ride with the wheels and the checkout,
+# so the first call does a full job of its own (the MJX-JAX benchmark):
 #
 #   here:    bash experiments/warp_parts.sh pack path/to/warp_lang-1.18.0-...whl
-#            -> .warp_parts/a (about 64 MB: the first piece of bin/warp.so, xz)
+#            -> .warp_parts/a (WARP_PART_A_BYTES, default 35 MB: the first piece of
+#                              bin/warp.so, xz)
 #               .warp_parts/b (the rest of warp.so and the package without its binaries)
-#   call 1:  carry [".warp_parts/a"], command `true` (or any short job)
-#   call 2:  carry [".warp_parts/b", ...], command starting with
+#   call 1:  carry [".whl", ".head", ".warp_parts/a"], any job without warp
+#   call 2:  carry [".head", ".warp_parts/b"] (.whl stays from call 1), command starting with
 #            `source experiments/warp_parts.sh assemble`  -> .warp_site/ on PYTHONPATH
 #
 # warp-clang.so (warp's CPU-kernel compiler, 66 MB) is left out: warp loads it only if the
@@ -16,7 +18,7 @@
 set -uo pipefail
 PARTS=.warp_parts
 SITE=.warp_site
-A_BYTES=64000000
+A_BYTES="${WARP_PART_A_BYTES:-35000000}"
 
 case "${1:-}" in
   pack)
