@@ -25,6 +25,8 @@ import orbax.checkpoint as ocp
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from tensorboardX import SummaryWriter
 
+from ghost_jax.motion.formats import motion_stem
+
 Log = Callable[[str], None]
 
 
@@ -115,7 +117,7 @@ def eval_file_name(motions: Sequence[str] = (), noise: float = 0.0) -> str:
     evaluation of other motions or under noise never replaces the run's result."""
     tag: dict[str, Any] = {}
     if motions:
-        stem = Path(motions[0]).name.split(".")[0]
+        stem = motion_stem(Path(motions[0]))  # the clip's name
         tag[stem] = f"+{len(motions) - 1}" if len(motions) > 1 else ""
     if noise:
         tag["noise"] = float(noise)

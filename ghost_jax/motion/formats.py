@@ -66,7 +66,9 @@ CSV_LAYOUT = "root xyz, quat xyzw, 29 joints"
 CANONICAL_FORMAT = "ghost_jax.motion/1"
 
 
-def _stem(path: Path) -> str:
+def motion_stem(path: Path) -> str:
+    """A motion file's name without its format suffix: the clip's name (``J_Walk.csv.gz`` ->
+    ``J_Walk``)."""
     name = path.name
     for suffix in (".csv.gz", ".csv", ".npz", ".pickle", ".pkl", ".gz"):
         if name.lower().endswith(suffix):
@@ -100,7 +102,7 @@ def _read_number(path: Path) -> float:
 def read_sidecar(path: str | Path) -> tuple[float | None, str]:
     """(fps or None, text) from the sidecars of ``path`` (see the module docstring)."""
     path = Path(path)
-    stem = _stem(path)
+    stem = motion_stem(path)
     text = ""
     meta_path = path.with_name(f"{stem}.json")
     if meta_path.is_file():
@@ -188,7 +190,7 @@ def load_csv(path: str | Path, spec: SpecLike, fps: float | None = None) -> Moti
 
     check_finite("value", table, source, label=line, column_names=CSV_COLUMN_NAMES, first_column=1)
     return checked_clip(
-        name=_stem(path),
+        name=motion_stem(path),
         source=source,
         fps=fps,
         root_pos=table[:, :3],
@@ -216,7 +218,7 @@ def load_pickle(path: str | Path, spec: SpecLike, fps: float | None = None) -> M
     path = Path(path)
     source = str(path)
     obj = safe_load(path)
-    name = _stem(path)
+    name = motion_stem(path)
     if isinstance(obj, dict) and "dof_pos" not in obj and len(obj) == 1:
         ((key, inner),) = obj.items()
         if isinstance(inner, dict):
@@ -337,7 +339,7 @@ def load_beyondmimic_npz(path: str | Path, spec: SpecLike, fps: float | None = N
         names = data.get("joint_names")
         names = G1_JOINT_NAMES if names is None else [str(n) for n in names.reshape(-1)]
         return checked_clip(
-            name=data.string("name", _stem(path)),
+            name=data.string("name", motion_stem(path)),
             source=source,
             fps=fps,
             root_pos=body_pos[:, root],
@@ -367,7 +369,7 @@ def load_canonical(path: str | Path, spec: SpecLike, fps: float | None = None) -
             raise MotionFormatError(f"{source}: joint_names must be strings, got {names.dtype}")
         _check_time(data)
         return checked_clip(
-            name=data.string("name", _stem(path)),
+            name=data.string("name", motion_stem(path)),
             source=source,
             fps=resolve_fps(data.require("fps"), fps, source),
             root_pos=data.require("root_pos"),
