@@ -269,12 +269,34 @@ def test_safe_pickle_rebuilds_numpy_in_every_protocol(protocol):
         "s": np.float64(2.5),
         "i": np.int64(3),
         "names": np.array(["pelvis", "torso"]),
-        "nested": [1, 2.0, "x", (None, True), {"k": b"bytes"}, {1, 2}, 1 + 2j],
+        "fortran": np.asfortranarray(np.arange(12.0).reshape(3, 4)),
+        "empty": np.zeros((0, 29)),
+        "nested": [1, 2.0, "x", (None, True), {"k": b"bytes"}, {1, 2}, 1 + 2j, bytearray(b"ab")],
     }
     back = safe_loads(pickle.dumps(obj, protocol=protocol))
     np.testing.assert_array_equal(back["a"], obj["a"])
+    np.testing.assert_array_equal(back["fortran"], obj["fortran"])
+    assert back["empty"].shape == (0, 29)
     assert back["a"].dtype == np.float32 and back["s"] == 2.5 and back["i"] == 3
     assert list(back["names"]) == ["pelvis", "torso"] and back["nested"] == obj["nested"]
+
+
+@pytest.mark.parametrize(
+    "payload",
+    [
+        b"c__builtin__\nbytearray\n(I400000000\ntR.",  # a 33-byte pickle asking for 400 MB
+        b"c__builtin__\nbytes\n(I400000000\ntR.",
+        b"cnumpy\nndarray\n((I100000\nI29\nttR.",  # ndarray called directly with a shape
+        b"cnumpy.core.multiarray\n_reconstruct\n(cnumpy\nndarray\n(I100000\nI29\ntS'f'\ntR.",
+    ],
+    ids=["bytearray_length", "bytes_length", "ndarray_call", "reconstruct_shape"],
+)
+def test_safe_pickle_refuses_allocation_bombs(payload):
+    """A few bytes may not allocate megabytes (the plain unpickler does: see the control)."""
+    big = pickle.loads(payload)
+    assert (big.nbytes if isinstance(big, np.ndarray) else len(big)) > 100 * len(payload)
+    with pytest.raises(MotionFormatError, match=r"bomb.pkl: refusing to unpickle"):
+        safe_loads(payload, source="bomb.pkl")
 
 
 def test_safe_pickle_reports_corrupt_file(tmp_path):
