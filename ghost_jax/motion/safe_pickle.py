@@ -8,9 +8,10 @@ module paths, pickle protocols 0-5) and raises :class:`MotionFormatError` for ev
 bytes, numbers, booleans and ``None`` need no globals at all.
 
 The callables that allocate from an argument are guarded too, so a few bytes cannot ask for
-gigabytes: ``bytes``/``bytearray`` take only bytes or a string (never a length), ``numpy.ndarray`` may only
-be handed to numpy's ``_reconstruct`` (which pickles call with an empty shape), and an array made
-there may not be larger than the pickle itself (every real array's data is in the file).
+gigabytes: ``bytes``/``bytearray`` take only bytes or a string (never a length),
+``numpy.ndarray`` may only be handed to numpy's ``_reconstruct`` (which pickles call with an
+empty shape), and an array made there may not be larger than the pickle itself (every real
+array's data is in the file).
 """
 
 from __future__ import annotations
@@ -79,7 +80,10 @@ def _no_length(kind: type) -> Any:
     return make
 
 
-_GUARDED = {("builtins", "bytes"): _no_length(bytes), ("builtins", "bytearray"): _no_length(bytearray)}
+_GUARDED = {
+    ("builtins", "bytes"): _no_length(bytes),
+    ("builtins", "bytearray"): _no_length(bytearray),
+}
 
 
 class RestrictedUnpickler(pickle.Unpickler):
