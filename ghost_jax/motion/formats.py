@@ -36,6 +36,7 @@ from ghost_jax.motion.validate import (
     check_finite,
     check_fps,
     check_joint_count,
+    check_text,
     check_timestamps,
     checked_clip,
     frame_label,
@@ -112,7 +113,7 @@ def read_sidecar(path: str | Path) -> tuple[float | None, str]:
             raise MotionFormatError(f"{meta_path}: not valid JSON ({err})") from None
         if not isinstance(meta, dict):
             raise MotionFormatError(f'{meta_path}: expected a JSON object like {{"fps": 60}}')
-        text = str(meta.get("text", ""))
+        text = check_text(meta.get("text"), str(meta_path))
         if "fps" in meta:
             return check_fps(meta["fps"], str(meta_path)), text
     for candidate in (path.with_name(f"{stem}.fps"), path.with_name("fps.txt")):
@@ -253,7 +254,7 @@ def load_pickle(path: str | Path, spec: SpecLike, fps: float | None = None) -> M
         root_quat=_xyzw_to_wxyz(obj["root_rot"], "root_rot", source),
         joint_pos=joint_pos,
         num_joints=len(spec.joint_names),
-        text=str(obj.get("text", "")),
+        text=check_text(obj.get("text"), source),
         joint_names=_spec_names(spec),
         quat_tol=LOOSE_QUAT_NORM_TOL,
     )

@@ -22,7 +22,11 @@ def wxyz_to_rotation(quat_wxyz: np.ndarray) -> Rotation:
 
 
 def rotation_to_wxyz(rot: Rotation) -> np.ndarray:
-    """(..., 4) wxyz quaternions with w >= 0 (one hemisphere, so interpolation is stable)."""
+    """(..., 4) wxyz quaternions with w >= 0 (one sign per rotation).
+
+    Consecutive frames of a turn through 180° may then change sign; every consumer is sign-free
+    (``math.slerp`` takes the short path, rewards and observations use rotation matrices, yaw,
+    or the angle from ``|w|``)."""
     q = rot.as_quat()[..., [3, 0, 1, 2]]
     return np.where(q[..., :1] < 0, -q, q)
 

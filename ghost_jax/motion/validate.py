@@ -62,9 +62,10 @@ def resolve_fps(file_fps: Any, fps: float | None, source: str, hint: str = NO_FP
     """Explicit ``fps`` wins (warning if the file disagrees), else the file's, else an error."""
     if fps is not None:
         fps = check_fps(fps, source)
-        if file_fps is not None and not np.isclose(check_fps(file_fps, source), fps, rtol=1e-9):
+        file_value = None if file_fps is None else check_fps(file_fps, source)
+        if file_value is not None and not np.isclose(file_value, fps, rtol=1e-9):
             warnings.warn(
-                f"{source}: using fps={fps:g} instead of the file's {float(file_fps):g}",
+                f"{source}: using fps={fps:g} instead of the file's {file_value:g}",
                 MotionWarning,
                 stacklevel=3,
             )
@@ -72,6 +73,15 @@ def resolve_fps(file_fps: Any, fps: float | None, source: str, hint: str = NO_FP
     if file_fps is None:
         raise MotionFormatError(f"{source}: no frame rate: {hint}")
     return check_fps(file_fps, source)
+
+
+def check_text(value: Any, source: str) -> str:
+    """A clip's text: a string, or ``""`` when absent (``None``); anything else is an error."""
+    if value is None:
+        return ""
+    if not isinstance(value, str):
+        raise MotionFormatError(f"{source}: text must be a string, got {type(value).__name__}")
+    return str(value)
 
 
 def real_array(value: Any, field: str, source: str) -> np.ndarray:

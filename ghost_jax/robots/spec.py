@@ -170,6 +170,7 @@ def load_robot(name: str = "g1", root: Path | None = None) -> RobotSpec:
     if default_key not in keyframes:
         raise RobotSpecError(f"{name}: default keyframe '{default_key}' not in the MJCF")
     qpos_adr = model.jnt_qposadr[joint_ids].astype(np.int32)
+    _check_layout(model, joint_ids, name)
 
     foot_prefixes = tuple(meta["foot_geom_prefixes"])
     foot_geoms = [
@@ -219,6 +220,27 @@ def load_robot(name: str = "g1", root: Path | None = None) -> RobotSpec:
         _default_keyframe=default_key,
     )
     return spec
+
+
+def _check_layout(model: mujoco.MjModel, joint_ids: np.ndarray, name: str) -> None:
+    """A floating base first, then the actuated hinges in actuator order: clips, FK and the env
+    write joint angles straight into ``qpos[7:]`` / ``qvel[6:]`` in actuator order."""
+    free = model.njnt > 0 and model.jnt_type[0] == mujoco.mjtJoint.mjJNT_FREE
+    if not free or model.jnt_qposadr[0] != 0:
+        raise RobotSpecError(f"{name}: the first joint must be the floating base (a free joint)")
+    n = len(joint_ids)
+    if model.nq != FREE_JOINT_QPOS + n:
+        raise RobotSpecError(
+            f"{name}: {model.nq - FREE_JOINT_QPOS} joint coordinates besides the base but {n} "
+            "actuators: every hinge needs exactly one actuator"
+        )
+    for i, j in enumerate(joint_ids):
+        if model.jnt_qposadr[j] != FREE_JOINT_QPOS + i:
+            raise RobotSpecError(
+                f"{name}: actuator {i} ({model.actuator(i).name}) drives "
+                f"{model.joint(int(j)).name}, joint {int(j)} of the MJCF: list the actuators in "
+                "the joints' MJCF order (clips and the env write qpos[7:] in actuator order)"
+            )
 
 
 def _in_pair(model: mujoco.MjModel, geom: int) -> bool:

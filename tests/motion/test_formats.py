@@ -115,6 +115,17 @@ def test_csv_fps_sidecars(tmp_path, sidecar):
         assert load_csv(path, SPEC, fps=60).fps == 60.0
 
 
+def test_csv_sidecar_text(tmp_path):
+    path = write_csv(tmp_path / "clip.csv.gz", csv_table(5))
+    (tmp_path / "clip.json").write_text('{"fps": 30, "text": null}')
+    assert load_csv(path, SPEC).text == ""  # not "None"
+    (tmp_path / "clip.json").write_text('{"fps": 30, "text": "a person waves"}')
+    assert load_csv(path, SPEC).text == "a person waves"
+    (tmp_path / "clip.json").write_text('{"fps": 30, "text": ["wave"]}')
+    with pytest.raises(MotionFormatError, match=r"clip.json: text must be a string, got list"):
+        load_csv(path, SPEC)
+
+
 def test_csv_without_fps_is_an_error(tmp_path):
     path = write_csv(tmp_path / "clip.csv", csv_table(5))
     with pytest.raises(MotionFormatError, match=r"clip.csv: no frame rate: pass --fps or add a"):
@@ -272,6 +283,9 @@ def test_beyondmimic_npz(tmp_path):
     np.testing.assert_allclose(clip.root_pos, pos, atol=1e-6)
     np.testing.assert_allclose(clip.root_quat, quat, atol=1e-6)
     np.testing.assert_allclose(clip.joint_pos, q, atol=1e-6)
+    # an explicit rate wins over the file's (an fps array of shape (1,), as BeyondMimic writes)
+    with pytest.warns(MotionWarning, match=r"using fps=60 instead of the file's 50"):
+        assert load_motion(tmp_path / "bm.npz", SPEC, fps=60).fps == 60.0
 
 
 def test_beyondmimic_npz_errors(tmp_path):

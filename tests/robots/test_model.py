@@ -366,3 +366,23 @@ def test_knees_bent_stands_for_two_seconds(model):
     up_z = 1 - 2 * (quat[1] ** 2 + quat[2] ** 2)  # pelvis z-axis, world z component
     assert up_z > np.cos(np.radians(10))
     assert np.abs(qpos[-1, :2] - qpos[0, :2]).max() < 0.05  # no drifting or sliding away
+
+
+def test_actuators_out_of_joint_order_are_refused(tmp_path):
+    """Clips, FK and the env write joint angles into qpos[7:] in actuator order; a robot whose
+    actuators are listed in another order would be driven and tracked wrongly, so it is refused."""
+    import shutil
+
+    from ghost_jax.paths import robots_dir
+    from ghost_jax.robots.spec import RobotSpecError
+
+    shutil.copytree(robots_dir() / "g1", tmp_path / "g1w")
+    xml = tmp_path / "g1w" / "g1.xml"
+    lines = xml.read_text().splitlines(keepends=True)
+    waist = [i for i, line in enumerate(lines) if "<position name=" in line and "waist_" in line]
+    first = next(i for i, line in enumerate(lines) if "<position name=" in line)
+    moved = [lines[i] for i in waist]
+    rest = [line for i, line in enumerate(lines) if i not in waist]
+    xml.write_text("".join(rest[:first] + moved + rest[first:]))
+    with pytest.raises(RobotSpecError, match=r"actuator 0 \(waist_yaw_joint\) drives"):
+        load_robot("g1w", root=tmp_path)
