@@ -312,7 +312,9 @@ def load_beyondmimic_npz(path: str | Path, spec: SpecLike, fps: float | None = N
     """BeyondMimic-style npz: ``joint_pos`` (T, 29), ``body_pos_w`` (T, B, 3),
     ``body_quat_w`` (T, B, 4) wxyz, ``fps``; optional ``time``/``t`` (T,), ``joint_names`` (29,),
     ``body_names`` (B,). The root is body 0 (or ``spec.root_body`` when body names are stored);
-    without ``joint_names`` the joints are taken to be in :data:`G1_JOINT_NAMES` order.
+    without ``joint_names`` the joints are taken to be in :data:`G1_JOINT_NAMES` order (MuJoCo's,
+    as g1_moves' fk_reference files store them). An export in Isaac Lab's interleaved joint
+    order must carry ``joint_names``: nothing in the file tells the two orders apart.
     """
     path = Path(path)
     with _Npz(path) as data:
