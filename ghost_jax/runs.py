@@ -34,28 +34,117 @@ class NonFiniteParams(RuntimeError):
     """The network parameters became NaN/inf; the newest checkpoint is the last good one."""
 
 
+class UnusableCheckpoints(RuntimeError):
+    """A run has checkpoints, but none can be read or has finite parameters."""
+
+
 @jax.jit
 def params_finite(params: Any) -> jax.Array:
     """() bool: every leaf of the parameter pytree is finite (training loops stop otherwise)."""
     return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(params)]))
 
 
-def restore_newest(ckpt_dir: Path, tree: Any) -> Any | None:
-    """The newest checkpoint in ``ckpt_dir`` shaped like ``tree`` (None if there is none).
+def restore_newest(ckpt_dir: Path, tree: Any, valid: Callable[[Any], bool] | None = None,
+                   log: Log = print, set_aside: bool = False) -> Any | None:
+    """The newest usable checkpoint in ``ckpt_dir`` shaped like ``tree`` (None if there is none).
 
     ``tree`` holds arrays or ``jax.ShapeDtypeStruct``s (``jax.eval_shape``). Every leaf is
     restored onto this process's default device, whatever devices saved it (a run trained on a
     GPU loads on a CPU; data-parallel training re-shards after restoring).
+
+    A checkpoint that cannot be read, or that ``valid`` rejects (e.g. non-finite parameters),
+    is skipped with a note and the one before it is used. ``set_aside`` (for a resume, which
+    will save again) moves skipped ones to ``<ckpt_dir>.skipped/`` so that new saves of those
+    steps are not refused as older than them. Checkpoints that exist but none usable raise
+    ``UnusableCheckpoints``.
     """
-    if not Path(ckpt_dir).is_dir():
+    ckpt_dir = Path(ckpt_dir).resolve()
+    if not ckpt_dir.is_dir():
         return None
     device = jax.sharding.SingleDeviceSharding(jax.devices()[0])
     target = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=device), tree)
-    with ocp.CheckpointManager(Path(ckpt_dir).resolve()) as mgr:
-        step = mgr.latest_step()
-        if step is None:
-            return None
-        return mgr.restore(step, args=ocp.args.StandardRestore(target))
+    skipped: list[int] = []
+    with ocp.CheckpointManager(ckpt_dir) as mgr:
+        steps = sorted(mgr.all_steps(), reverse=True)
+        restored = None
+        for step in steps:
+            try:
+                candidate = mgr.restore(step, args=ocp.args.StandardRestore(target))
+            except Exception as err:  # orbax/tensorstore raise many types for damaged files
+                why = f"unreadable ({type(err).__name__}: {str(err).splitlines()[0][:120]})"
+            else:
+                if valid is None or valid(candidate):
+                    restored = candidate
+                    break
+                why = "non-finite parameters"
+            log(f"note: checkpoint {step} in {ckpt_dir} skipped: {why}")
+            skipped.append(step)
+    if steps and restored is None:
+        raise UnusableCheckpoints(f"{ckpt_dir}: none of the checkpoints {steps} is usable")
+    if set_aside:
+        for step in skipped:
+            aside = ckpt_dir.with_name(ckpt_dir.name + ".skipped")
+            aside.mkdir(exist_ok=True)
+            (ckpt_dir / str(step)).rename(aside / str(step))
+    return restored
+
+
+def last_alive(candidates: Sequence[Any], ok: Callable[[Any], bool]) -> Any | None:
+    """The first of ``candidates`` (newest first) whose arrays are not deleted (donated to a
+    jitted update) and that ``ok`` accepts; None if none. An interrupted loop saves this one."""
+    for tree in candidates:
+        leaves = jax.tree.leaves(tree) if tree is not None else []
+        alive = leaves and not any(getattr(x, "is_deleted", lambda: False)() for x in leaves)
+        if alive and ok(tree):
+            return tree
+    return None
+
+
+def check_out_dir(run_dir: Path, kind: str, resume: bool) -> None:
+    """Refuse an ``--out`` that holds another kind of run, or, without ``resume``, a run that
+    has checkpoints (training into it would mix two runs' checkpoints, config and logs)."""
+    run_dir = Path(run_dir)
+    if not (run_dir / "config.json").exists():
+        return
+    found = run_kind(read_run_config(run_dir))
+    if found != kind:
+        raise ValueError(f"{run_dir}: holds a {found} run; choose another --out")
+    ckpt = run_dir / "checkpoints"
+    if not resume and ckpt.is_dir() and any(ckpt.iterdir()):
+        raise ValueError(f"{run_dir}: already holds a {kind} run: pass --resume to continue "
+                         "it, or choose another --out")
+
+
+def check_positive(allow_zero: bool = False, **values: float | None) -> None:
+    """ValueError naming every setting that is not > 0 (>= 0 with ``allow_zero``; None: not
+    set, allowed)."""
+    bad = [f"{k} = {v}" for k, v in values.items()
+           if v is not None and not (v >= 0 if allow_zero else v > 0)]
+    if bad:
+        raise ValueError(f"must be {'>=' if allow_zero else '>'} 0: {', '.join(bad)}")
+
+
+def resume_differences(saved: Mapping[str, Any], given: Mapping[str, Any],
+                       prefix: str = "") -> list[str]:
+    """``key: run <saved>, given <given>`` for every setting (nested dicts by dotted key) where
+    a resumed run's ``config.json`` differs from what the command asked for."""
+    out = []
+    for k in sorted(set(saved) | set(given)):
+        a, b = saved.get(k), given.get(k)
+        if isinstance(a, Mapping) and isinstance(b, Mapping):
+            out += resume_differences(a, b, f"{prefix}{k}.")
+        elif a != b:
+            out.append(f"{prefix}{k}: run {json.dumps(a)}, given {json.dumps(b)}")
+    return out
+
+
+def resume_note(saved: Mapping[str, Any], given: Mapping[str, Any]) -> str | None:
+    """The note a resume prints when the command's settings differ from the run's."""
+    diffs = resume_differences(saved, given)
+    if not diffs:
+        return None
+    return ("note: --resume continues with the run's config.json; these settings of this "
+            "command are not used: " + "; ".join(diffs))
 
 
 def read_run_config(run_dir: Path) -> dict:
@@ -141,11 +230,21 @@ def run_wall(row: Mapping[str, Any]) -> float:
     return float(row.get("run_wall_s") or row.get("wall_s") or 0.0)
 
 
-def _last_run_wall(csv_path: Path) -> float:
-    """``run_wall`` of the last row of ``metrics.csv``; 0 for a file with no rows."""
+def _rows_up_to(csv_path: Path, iteration: int | None) -> tuple[list[dict], int]:
+    """The rows of ``metrics.csv`` up to ``iteration`` (all when None) and how many came after
+    it; the file is rewritten without those (a resume drops what the lost updates logged)."""
     with csv_path.open(newline="") as f:
-        rows = list(csv.DictReader(f))
-    return run_wall(rows[-1]) if rows else 0.0
+        reader = csv.DictReader(f)
+        fields, rows = reader.fieldnames or [], list(reader)
+    kept = [r for r in rows if iteration is None or float(r.get("iteration") or 0) <= iteration]
+    if len(kept) < len(rows):
+        tmp = csv_path.with_suffix(".csv.tmp")
+        with tmp.open("w", newline="") as f:
+            writer = csv.DictWriter(f, fields)
+            writer.writeheader()
+            writer.writerows(kept)
+        tmp.replace(csv_path)
+    return kept, len(rows) - len(kept)
 
 
 class RunLog:
@@ -158,6 +257,8 @@ class RunLog:
       total, first: updates in the whole run and the one this call starts from.
       resume: append to an existing ``metrics.csv`` (else start a new one); its last row's
         ``run_wall_s`` (the wall-clock of the earlier calls) starts this call's ``run_wall_s``.
+      resumed_iteration: the iteration the resumed state holds: rows (and TensorBoard events)
+        logged after it, by updates whose checkpoint was lost, are dropped.
       checkpoint_every: updates between checkpoints.
       max_minutes: wall-clock budget of this call, counted from ``t0`` (None: none).
       t0: ``time.time()`` at the start of the call (compiles count against the budget).
@@ -166,13 +267,20 @@ class RunLog:
 
     def __init__(self, run_dir: Path, name: str, total: int, first: int, resume: bool, *,
                  checkpoint_every: int, max_minutes: float | None, t0: float,
-                 log: Log = print) -> None:
+                 log: Log = print, resumed_iteration: int | None = None) -> None:
         self.total, self.checkpoint_every = total, checkpoint_every
         self.max_minutes, self.t0, self.log = max_minutes, t0, log
         self.csv_path = Path(run_dir) / "metrics.csv"
-        self._writer = SummaryWriter(str(Path(run_dir) / "tb"))
         self._new_csv = not (resume and self.csv_path.exists())
-        self.wall_before = 0.0 if self._new_csv else _last_run_wall(self.csv_path)
+        purge = None
+        if self._new_csv:
+            self.wall_before = 0.0
+        else:
+            kept, dropped = _rows_up_to(self.csv_path, resumed_iteration)
+            self.wall_before = run_wall(kept[-1]) if kept else 0.0
+            if dropped:  # TensorBoard forgets events from this step on (keyed by env_steps)
+                purge = int(float(kept[-1]["env_steps"])) + 1 if kept else 0
+        self._writer = SummaryWriter(str(Path(run_dir) / "tb"), purge_step=purge)
         self._fields: list[str] | None = None
         self._bar = Progress(
             TextColumn(f"[bold]{name}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
@@ -237,6 +345,14 @@ class RunLog:
                             if np.isfinite(row.get(key, np.nan)))])
         self.write(row, info)
         return row
+
+    def save_now(self, mgr: ocp.CheckpointManager, iteration: int, tree: Any) -> None:
+        """Save ``tree`` as checkpoint ``iteration`` unless it is saved already, and wait (an
+        interrupted call keeps its last finished update)."""
+        if mgr.latest_step() != iteration:
+            mgr.save(iteration, args=ocp.args.StandardSave(tree), force=True)
+        mgr.wait_until_finished()
+        self.log(f"interrupted: checkpoint {iteration} saved; continue with --resume")
 
     def out_of_time(self) -> bool:
         """The call's wall-clock budget is spent."""

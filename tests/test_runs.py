@@ -1,11 +1,26 @@
-"""Run-directory file names: evaluations of other motions, latent noise or perturbations are
-written beside the run's own result, never over it."""
+"""Run directories: file names (evaluations of other motions, latent noise or perturbations are
+written beside the run's own result, never over it), restoring past bad checkpoints, the
+checks that keep a run from being overwritten or resumed with other settings unnoticed."""
 
 from __future__ import annotations
 
+import jax.numpy as jnp
+import numpy as np
+import orbax.checkpoint as ocp
+import pytest
+
 from ghost_jax.eval.mujoco_sim import Perturbation
 from ghost_jax.eval.report import report_name
-from ghost_jax.runs import eval_file_name
+from ghost_jax.runs import (
+    UnusableCheckpoints,
+    check_out_dir,
+    check_positive,
+    eval_file_name,
+    last_alive,
+    params_finite,
+    restore_newest,
+    resume_differences,
+)
 
 
 def test_eval_file_names():
@@ -21,3 +36,69 @@ def test_sim2sim_report_names():
     assert report_name(Perturbation(seed=3)) == "sim2sim"  # a seed alone perturbs nothing
     assert (report_name(Perturbation(friction_scale=0.5, action_latency=1, seed=2))
             == "sim2sim_friction_scale0.5_action_latency1_seed2")
+
+
+def _save(ckpt, steps):
+    with ocp.CheckpointManager(ckpt) as mgr:
+        for step, w in steps.items():
+            mgr.save(step, args=ocp.args.StandardSave({"w": w}))
+        mgr.wait_until_finished()
+
+
+def test_restore_skips_nonfinite_and_unreadable_checkpoints(tmp_path):
+    ckpt = (tmp_path / "checkpoints").resolve()
+    _save(ckpt, {1: jnp.ones(3), 2: jnp.full(3, 2.0), 3: jnp.array([3.0, jnp.nan, 3.0])})
+    for f in (ckpt / "2").rglob("*"):  # step 2's data files overwritten: unreadable
+        if f.is_file() and f.stat().st_size > 0 and "metadata" not in f.name:
+            f.write_bytes(np.random.default_rng(0).bytes(f.stat().st_size))
+    tree = {"w": jnp.zeros(3)}
+    notes = []
+
+    def finite(t):
+        return bool(params_finite(t))
+
+    assert float(restore_newest(ckpt, tree)["w"][0]) == 3.0  # no check: the newest
+    restored = restore_newest(ckpt, tree, finite, notes.append)
+    np.testing.assert_array_equal(restored["w"], np.ones(3))  # 3 non-finite, 2 unreadable
+    assert "checkpoint 3" in notes[0] and "non-finite parameters" in notes[0]
+    assert "checkpoint 2" in notes[1] and "unreadable" in notes[1]
+    assert sorted(p.name for p in ckpt.iterdir()) == ["1", "2", "3"]  # a read moves nothing
+    restore_newest(ckpt, tree, finite, notes.append, set_aside=True)  # a resume sets them aside
+    assert sorted(p.name for p in ckpt.iterdir()) == ["1"]
+    assert sorted(p.name for p in (tmp_path / "checkpoints.skipped").iterdir()) == ["2", "3"]
+    assert restore_newest(tmp_path / "none", tree) is None
+    bad = (tmp_path / "bad").resolve()
+    _save(bad, {5: jnp.full(3, jnp.inf)})
+    with pytest.raises(UnusableCheckpoints, match=r"none of the checkpoints \[5\] is usable"):
+        restore_newest(bad, tree, finite, notes.append)
+
+
+def test_last_alive_skips_donated_and_rejected_states():
+    donated, good, older = jnp.ones(2), jnp.full(2, 2.0), jnp.zeros(2)
+    donated.delete()  # what a jitted update with donate_argnums leaves of its input
+    assert last_alive(({"w": donated}, {"w": good}), lambda t: True)["w"] is good
+    assert last_alive((None, {"w": good}), lambda t: False) is None
+    assert last_alive((None, {"w": older}), lambda t: True)["w"] is older
+
+
+def test_run_dir_checks(tmp_path):
+    (tmp_path / "config.json").write_text('{"kind": "student"}')
+    with pytest.raises(ValueError, match="holds a student run; choose another --out"):
+        check_out_dir(tmp_path, "latent", resume=True)
+    check_out_dir(tmp_path, "student", resume=False)  # a config but no checkpoints yet
+    (tmp_path / "checkpoints" / "4").mkdir(parents=True)
+    with pytest.raises(ValueError, match="already holds a student run: pass --resume"):
+        check_out_dir(tmp_path, "student", resume=False)
+    check_out_dir(tmp_path, "student", resume=True)
+    check_out_dir(tmp_path / "new", "teacher", resume=False)
+    with pytest.raises(ValueError, match=r"must be > 0: num_envs = 0, steps = -3"):
+        check_positive(num_envs=0, rollout_steps=4, steps=-3, minutes=None)
+    check_positive(allow_zero=True, minutes=0.0)
+
+
+def test_resume_differences():
+    saved = {"seed": 0, "teacher": {"hidden": [512, 256], "lr": 1e-3}, "motions": []}
+    given = {"seed": 0, "teacher": {"hidden": [32], "lr": 1e-3}, "motions": ["a.csv"]}
+    assert resume_differences(saved, given) == [
+        'motions: run [], given ["a.csv"]', "teacher.hidden: run [512, 256], given [32]"]
+    assert resume_differences(saved, saved) == []

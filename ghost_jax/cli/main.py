@@ -2,6 +2,9 @@
 
 Bad input (a malformed motion file, a wrong joint count, an unsafe pickle, a bad config) ends
 with a one-line ``error: ...`` on stderr and exit code 2; nothing is written in that case.
+Training that stops on non-finite parameters, or a run none of whose checkpoints is usable,
+ends the same way with exit code 1 (the newest good checkpoint is kept); Ctrl-C saves the last
+finished update, prints ``interrupted`` and exits with 130.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ import ghost_jax.envs.physics  # noqa: F401
 from ghost_jax.cli import export, motion, student, train
 from ghost_jax.motion.clip import MotionFormatError
 from ghost_jax.robots.spec import RobotSpecError
+from ghost_jax.runs import NonFiniteParams, UnusableCheckpoints
 
 
 @dataclasses.dataclass(frozen=True)
@@ -65,9 +69,19 @@ def main(argv: Sequence[str] | None = None) -> int:
             return export.run(cmd)
         return train.run_eval(cmd)
     except USER_ERRORS as err:
-        text = str(err).strip()
-        print(f"error: {text.splitlines()[0] if text else type(err).__name__}", file=sys.stderr)
-        return 2
+        return _error(err, 2)
+    except (NonFiniteParams, UnusableCheckpoints) as err:  # the run's newest good state is kept
+        return _error(err, 1)
+    except KeyboardInterrupt:  # a training loop has saved its last finished update
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+def _error(err: BaseException, code: int) -> int:
+    """One line on stderr (the message's first), and ``code``."""
+    text = str(err).strip()
+    print(f"error: {text.splitlines()[0] if text else type(err).__name__}", file=sys.stderr)
+    return code
 
 
 def _group(name: str, argv: list[str]) -> int:

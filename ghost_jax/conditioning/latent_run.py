@@ -106,9 +106,12 @@ def train_latent(
 ) -> tuple[MotionAE, MotionAEParams]:
     """Train the motion AE on ``cfg.motions`` into ``run_dir`` (see the module docstring)."""
     run_dir = Path(run_dir)
-    found = run_kind(read_run_config(run_dir)) if (run_dir / "config.json").exists() else KIND
-    if found != KIND:
-        raise ValueError(f"{run_dir}: holds a {found} run; choose another --out")
+    if (run_dir / "config.json").exists():
+        found = run_kind(read_run_config(run_dir))
+        if found != KIND:
+            raise ValueError(f"{run_dir}: holds a {found} run; choose another --out")
+        if (run_dir / PARAMS_FILE).exists():  # students distilled with it read its params
+            raise ValueError(f"{run_dir}: already holds a latent run; choose another --out")
     lib = library_of(cfg.robot, cfg.motions, cfg.motion_fps)
     features = motion_features(lib)  # (N, F)
     ae = MotionAE(num_features=int(features.shape[-1]), window=cfg.window,

@@ -168,7 +168,7 @@ def load_policy_file(path: str | os.PathLike) -> PolicyFile:
 
     Raises:
       PolicyFileError: the file is missing, unreadable (truncated/corrupt), of another format
-        or version, lacks entries, or its arrays disagree with its metadata.
+        or version, lacks entries, or its arrays disagree with its metadata or are not finite.
     """
     path = Path(path)
 
@@ -208,6 +208,8 @@ def load_policy_file(path: str | os.PathLike) -> PolicyFile:
             raise fail(f"array {key!r} has shape {arrays[key].shape}, metadata says {shape}")
         if not np.issubdtype(arrays[key].dtype, np.floating):
             raise fail(f"array {key!r} has dtype {arrays[key].dtype}, expected floats")
+        if not np.all(np.isfinite(arrays[key])):
+            raise fail(f"array {key!r} holds NaN or inf (re-export from a good checkpoint)")
     num_joints, obs_size = len(meta["joint_names"]), int(meta["obs_size"])
     for name in ROBOT_ARRAYS:
         if arrays[f"robot/{name}"].shape != (num_joints,):

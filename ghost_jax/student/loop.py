@@ -35,12 +35,14 @@ from ghost_jax.runs import (
     Log,
     NonFiniteParams,
     RunLog,
+    check_out_dir,
+    check_positive,
     compile_in_background,
     expect_kind,
+    last_alive,
     params_finite,
-    read_run_config,
     restore_newest,
-    run_kind,
+    resume_note,
 )
 from ghost_jax.student.dagger import (
     Dagger,
@@ -114,6 +116,9 @@ def check_config(cfg: StudentRunConfig) -> None:
     s = cfg.student
     if s.kind not in ("diffusion", "mlp"):
         raise ValueError(f"student kind {s.kind!r}: expected diffusion or mlp")
+    check_positive(steps=cfg.total_steps, checkpoint_every=cfg.checkpoint_every, keep=cfg.keep,
+                   iterations_per_update=s.iterations_per_update)
+    check_positive(allow_zero=True, minutes=cfg.max_minutes)
     samples = s.num_envs * s.rollout_steps
     if min(s.num_envs, s.rollout_steps, s.num_minibatches, s.num_epochs, s.history) < 1:
         raise ValueError("num_envs, rollout_steps, num_epochs, num_minibatches and history "
@@ -205,8 +210,10 @@ def _checkpoint_keys(ckpt_dir: Path) -> set[str] | None:
         return None if step is None else set(mgr.item_metadata(step).keys())
 
 
-def restore_latest(ckpt_dir: Path, template: StudentState) -> dict | None:
-    """The newest checkpoint's ``_saved`` dict, shaped like ``template`` (None if none).
+def restore_latest(ckpt_dir: Path, template: StudentState, log: Log = print,
+                   set_aside: bool = False) -> dict | None:
+    """The newest usable checkpoint's ``_saved`` dict (readable, finite parameters; see
+    ``runs.restore_newest``), shaped like ``template`` (None if none).
 
     ``template`` may be abstract (``jax.eval_shape`` of ``dagger.init``). A checkpoint from
     before proprio normalisation (no ``proprio_norm``) restores with identity statistics: its
@@ -216,10 +223,14 @@ def restore_latest(ckpt_dir: Path, template: StudentState) -> dict | None:
     keys = _checkpoint_keys(ckpt_dir)
     if keys is None:
         return None
+    def finite(t: dict) -> bool:
+        return bool(params_finite(t["params"]))
+
     if "proprio_norm" in keys:
-        return restore_newest(ckpt_dir, tree)
+        return restore_newest(ckpt_dir, tree, finite, log, set_aside)
     size = template.proprio_norm.mean.shape[-1]
-    restored = restore_newest(ckpt_dir, {k: v for k, v in tree.items() if k != "proprio_norm"})
+    restored = restore_newest(ckpt_dir, {k: v for k, v in tree.items() if k != "proprio_norm"},
+                              finite, log, set_aside)
     return {**restored, "proprio_norm": init_proprio_norm(size)}
 
 
@@ -244,34 +255,22 @@ def load_student_run(
                       env=env, latents=latents)
 
 
-def _check_out_dir(run_dir: Path, resume: bool) -> None:
-    if not (run_dir / "config.json").exists():
-        return
-    kind = run_kind(read_run_config(run_dir))
-    if kind != KIND:
-        raise ValueError(f"{run_dir}: holds a {kind} run; choose another --out")
-    if not resume and (run_dir / "checkpoints").is_dir() and any(
-            (run_dir / "checkpoints").iterdir()):
-        raise ValueError(f"{run_dir}: already holds a student run: pass --resume to continue "
-                         "it, or choose another --out")
-
-
 def train_student(
     cfg: StudentRunConfig, run_dir: Path, resume: bool = False, log: Log = print
 ) -> StudentState:
     """Distil the teacher into a student in ``run_dir`` (or continue it); the final state."""
     run_dir = Path(run_dir)
-    _check_out_dir(run_dir, resume)
+    check_out_dir(run_dir, KIND, resume)
     config_path = run_dir / "config.json"
-    if resume and config_path.exists():
-        given = (str(Path(cfg.teacher_run).resolve()), str(Path(cfg.latent_run).resolve()))
-        cfg = dataclasses.replace(config_from_dict(expect_kind(run_dir, KIND)),
-                                  total_steps=cfg.total_steps, max_minutes=cfg.max_minutes)
-        if given != (cfg.teacher_run, cfg.latent_run):
-            log(f"note: resuming with the run's own teacher ({cfg.teacher_run}) and latent "
-                f"({cfg.latent_run}) runs")
     cfg = dataclasses.replace(cfg, teacher_run=str(Path(cfg.teacher_run).resolve()),
                               latent_run=str(Path(cfg.latent_run).resolve()))
+    if resume and config_path.exists():
+        saved = dataclasses.replace(config_from_dict(expect_kind(run_dir, KIND)),
+                                    total_steps=cfg.total_steps, max_minutes=cfg.max_minutes)
+        note = resume_note(config_to_dict(saved), config_to_dict(cfg))
+        if note:
+            log(note)
+        cfg = saved
     check_config(cfg)
     teacher_cfg = _teacher_config(cfg)
     env, latents = student_env(cfg, teacher_cfg, log=log)
@@ -284,8 +283,6 @@ def train_student(
 
     teacher_params = (teacher_state.ppo.params, teacher_state.actor_norm)
 
-    run_dir.mkdir(parents=True, exist_ok=True)
-    config_path.write_text(json.dumps(config_to_dict(cfg), indent=1))
     dagger = make_dagger(cfg.student, env, teacher_policy)
     t0 = time.time()
     key = jax.random.PRNGKey(cfg.seed)
@@ -295,32 +292,43 @@ def train_student(
                                       env, latents, teacher_params)
     state = jax.jit(dagger.init)(key, env, latents)
     ckpt_dir = (run_dir / "checkpoints").resolve()
+    resumed = None
     if resume:
-        restored = restore_latest(ckpt_dir, state)
+        restored = restore_latest(ckpt_dir, state, log, set_aside=True)
         if restored is not None:
             state = state.replace(**restored)
-            log(f"resumed from iteration {int(state.iteration)}")
+            resumed = int(state.iteration)
+            log(f"resumed from iteration {resumed}")
+    run_dir.mkdir(parents=True, exist_ok=True)  # every check passed: the run exists from here
+    config_path.write_text(json.dumps(config_to_dict(cfg), indent=1))
     update = compiling.result()
     per_update = cfg.student.iterations_per_update
     first, total = int(state.iteration) // per_update, cfg.num_updates()
     options = ocp.CheckpointManagerOptions(max_to_keep=cfg.keep)
     with ocp.CheckpointManager(ckpt_dir, options=options) as mgr, RunLog(
             run_dir, "student", total, first, resume, checkpoint_every=cfg.checkpoint_every,
-            max_minutes=cfg.max_minutes, t0=t0, log=log) as run_log:
-        for u in range(first, total):
-            tu = time.time()
-            new_state, metrics = update(state, env, latents, teacher_params)
-            if not bool(params_finite(new_state.params)):
-                raise NonFiniteParams(
-                    f"student parameters became non-finite at update {u}; newest checkpoint kept")
-            state = new_state
-            iteration = int(state.iteration)
-            run_log.log_update(metrics, iteration=iteration,
-                               steps_per_iteration=cfg.steps_per_iteration,
-                               iterations=per_update, started=tu,
-                               shown=(("action mse", "student/action_mse", ".4f"),
-                                      ("fail", "episode/failure_rate", ".2f")))
-            if run_log.save_or_stop(mgr, u, iteration, _saved(state)):
-                break
+            max_minutes=cfg.max_minutes, t0=t0, log=log, resumed_iteration=resumed) as run_log:
+        pending = None  # an update's result before its parameters are checked
+        try:
+            for u in range(first, total):
+                tu = time.time()
+                pending, metrics = update(state, env, latents, teacher_params)  # donates state
+                if not bool(params_finite(pending.params)):
+                    raise NonFiniteParams(f"student parameters became non-finite at update {u}; "
+                                          "newest checkpoint kept")
+                state, pending = pending, None
+                iteration = int(state.iteration)
+                run_log.log_update(metrics, iteration=iteration,
+                                   steps_per_iteration=cfg.steps_per_iteration,
+                                   iterations=per_update, started=tu,
+                                   shown=(("action mse", "student/action_mse", ".4f"),
+                                          ("fail", "episode/failure_rate", ".2f")))
+                if run_log.save_or_stop(mgr, u, iteration, _saved(state)):
+                    break
+        except KeyboardInterrupt:
+            last = last_alive((pending, state), lambda t: bool(params_finite(t.params)))
+            if last is not None:
+                run_log.save_now(mgr, int(last.iteration), _saved(last))
+            raise
         mgr.wait_until_finished()
     return state

@@ -10,7 +10,11 @@ vs wall-clock) and writes the final result to ``eval.json``. The update itself c
 worker thread while ``init`` compiles. ``--resume`` restores the newest checkpoint (network,
 optimiser, normalisers, sampler, iteration, key) and continues; environments restart from
 fresh resets. Parameters that turn non-finite stop the run without saving them, so the newest
-checkpoint stays the last good one.
+checkpoint stays the last good one; a restore skips checkpoints that are unreadable or hold
+non-finite parameters (a resume moves them to ``checkpoints.skipped/``). Training into a
+directory that holds a run needs ``--resume``; a resume uses the run's ``config.json`` (the
+command's budget, ``eval_every`` and ``devices`` apply) and says which of the command's other
+settings it does not use. Ctrl-C saves the last finished update before stopping.
 """
 
 from __future__ import annotations
@@ -30,12 +34,18 @@ from ghost_jax.motion.library import DEFAULT_FPS, build_library, load_clips
 from ghost_jax.nets.actor_critic import config_from_dict, config_to_dict
 from ghost_jax.robots import load_robot
 from ghost_jax.runs import (
+    Log,
     NonFiniteParams,
     RunLog,
+    check_out_dir,
+    check_positive,
     compile_in_background,
+    last_alive,
     restore_newest,
+    resume_note,
     write_eval,
 )
+from ghost_jax.runs import params_finite as tree_finite
 from ghost_jax.teacher.train import (
     Teacher,
     TeacherConfig,
@@ -114,10 +124,26 @@ def checkpoint_tree(state: TrainState) -> dict:
             "key": state.key, "iteration": state.iteration}
 
 
-def restore_latest(ckpt_dir: Path, template: TrainState) -> TrainState | None:
-    """The newest checkpoint in ``ckpt_dir`` merged into ``template`` (None if there is none)."""
-    restored = restore_newest(ckpt_dir, checkpoint_tree(template))
+def restore_latest(ckpt_dir: Path, template: TrainState, log: Log = print,
+                   set_aside: bool = False) -> TrainState | None:
+    """The newest usable checkpoint in ``ckpt_dir`` (readable, finite parameters) merged into
+    ``template`` (None if there is none; ``runs.restore_newest``)."""
+    restored = restore_newest(ckpt_dir, checkpoint_tree(template),
+                              valid=lambda t: bool(tree_finite(t["ppo"].params)),
+                              log=log, set_aside=set_aside)
     return None if restored is None else template.replace(**restored)
+
+
+def check_run_config(cfg: RunConfig) -> None:
+    """ValueError for settings no run can have (sizes, schedules, devices), before anything is
+    built or written."""
+    t = cfg.teacher
+    check_positive(num_envs=t.num_envs, rollout_steps=t.rollout_steps,
+                   iterations_per_update=t.iterations_per_update, steps=cfg.total_steps,
+                   checkpoint_every=cfg.checkpoint_every, keep=cfg.keep, devices=cfg.devices)
+    check_positive(allow_zero=True, minutes=cfg.max_minutes, eval_every=cfg.eval_every)
+    if cfg.devices > len(jax.devices()):
+        raise ValueError(f"--devices {cfg.devices}: only {len(jax.devices())} device(s) visible")
 
 
 def load_run(run_dir: Path) -> tuple[RunConfig, Teacher, TrainState, TrackingEnv]:
@@ -139,18 +165,23 @@ def load_run(run_dir: Path) -> tuple[RunConfig, Teacher, TrainState, TrackingEnv
     return cfg, teacher, state, env
 
 
-def train(cfg: RunConfig, run_dir: Path, resume: bool = False, log=print) -> TrainState:
+def train(cfg: RunConfig, run_dir: Path, resume: bool = False, log: Log = print) -> TrainState:
     """Train (or continue) a teacher into ``run_dir``; returns the final state."""
-    run_dir.mkdir(parents=True, exist_ok=True)
+    run_dir = Path(run_dir)
+    check_out_dir(run_dir, "teacher", resume)
     config_path = run_dir / "config.json"
     if resume and config_path.exists():
-        cfg = dataclasses.replace(run_config_from_dict(json.loads(config_path.read_text())),
-                                  total_steps=cfg.total_steps, max_minutes=cfg.max_minutes,
-                                  eval_every=cfg.eval_every, devices=cfg.devices)
+        saved = dataclasses.replace(run_config_from_dict(json.loads(config_path.read_text())),
+                                    total_steps=cfg.total_steps, max_minutes=cfg.max_minutes,
+                                    eval_every=cfg.eval_every, devices=cfg.devices)
+        note = resume_note(run_config_to_dict(saved), run_config_to_dict(cfg))
+        if note:
+            log(note)
+        cfg = saved
+    check_run_config(cfg)
     env = build_env(cfg)
     teacher = make_train(cfg.teacher, env)
     cfg = dataclasses.replace(cfg, teacher=teacher.cfg)
-    config_path.write_text(json.dumps(run_config_to_dict(cfg), indent=1))
     hyper = TeacherHyper()
     t0 = time.time()
     key = jax.random.PRNGKey(cfg.seed)
@@ -160,15 +191,19 @@ def train(cfg: RunConfig, run_dir: Path, resume: bool = False, log=print) -> Tra
                                        hyper, env) if cfg.devices == 1 else None)
     state = jax.jit(teacher.init)(key, hyper, env)
     ckpt_dir = (run_dir / "checkpoints").resolve()
+    resumed = None
     if resume:
-        restored = restore_latest(ckpt_dir, state)
+        restored = restore_latest(ckpt_dir, state, log, set_aside=True)
         if restored is not None:
             state = restored
-            log(f"resumed from iteration {int(state.iteration)}")
+            resumed = int(state.iteration)
+            log(f"resumed from iteration {resumed}")
     if cfg.devices > 1:
         from ghost_jax.teacher.parallel import make_mesh, shard_train_state
 
         state = shard_train_state(state, make_mesh(cfg.devices))
+    run_dir.mkdir(parents=True, exist_ok=True)  # every check passed: the run exists from here
+    config_path.write_text(json.dumps(run_config_to_dict(cfg), indent=1))
     if compiling is not None:
         update = compiling.result()
     per_update = cfg.teacher.iterations_per_update
@@ -180,32 +215,39 @@ def train(cfg: RunConfig, run_dir: Path, resume: bool = False, log=print) -> Tra
     options = ocp.CheckpointManagerOptions(max_to_keep=cfg.keep)
     with ocp.CheckpointManager(ckpt_dir, options=options) as mgr, RunLog(
             run_dir, "teacher", total, first, resume, checkpoint_every=cfg.checkpoint_every,
-            max_minutes=cfg.max_minutes, t0=t0, log=log) as run_log:
-        for u in range(first, total):
-            tu = time.time()
-            new_state, metrics = update(state, hyper, env)
-            if not bool(params_finite(new_state)):
-                raise NonFiniteParams(
-                    f"parameters became non-finite at update {u}; newest checkpoint kept")
-            state = new_state
-            finished = time.time()
-            if evaluator is not None and u == first:  # off the critical path: the update's
-                evaluator.start_compile(_policy_params(state))  # compile is done, the GPU busy
-            iteration = int(state.iteration)
-            stop = run_log.out_of_time()
-            result = None
-            if evaluator is not None and (stop or u + 1 == total or (
-                    cfg.eval_every and (u + 1) % cfg.eval_every == 0)):
-                result = evaluator(_policy_params(state))
-            run_log.log_update(metrics, iteration=iteration,
-                               steps_per_iteration=cfg.teacher.steps_per_iteration,
-                               iterations=per_update, started=tu, finished=finished,
-                               shown=(("fail", "episode/failure_rate", ".2f"),
-                                      ("reward", "train/reward", ".2f"),
-                                      ("success", "eval/success", ".2f")),
-                               extra=eval_row(result) if evaluator is not None else None)
-            if run_log.save_or_stop(mgr, u, iteration, checkpoint_tree(state), stop):
-                break
+            max_minutes=cfg.max_minutes, t0=t0, log=log, resumed_iteration=resumed) as run_log:
+        pending = None  # an update's result before its parameters are checked
+        try:
+            for u in range(first, total):
+                tu = time.time()
+                pending, metrics = update(state, hyper, env)  # donates state's buffers
+                if not bool(params_finite(pending)):
+                    raise NonFiniteParams(
+                        f"parameters became non-finite at update {u}; newest checkpoint kept")
+                state, pending = pending, None
+                finished = time.time()
+                if evaluator is not None and u == first:  # off the critical path: the update's
+                    evaluator.start_compile(_policy_params(state))  # compile is done, GPU busy
+                iteration = int(state.iteration)
+                stop = run_log.out_of_time()
+                result = None
+                if evaluator is not None and (stop or u + 1 == total or (
+                        cfg.eval_every and (u + 1) % cfg.eval_every == 0)):
+                    result = evaluator(_policy_params(state))
+                run_log.log_update(metrics, iteration=iteration,
+                                   steps_per_iteration=cfg.teacher.steps_per_iteration,
+                                   iterations=per_update, started=tu, finished=finished,
+                                   shown=(("fail", "episode/failure_rate", ".2f"),
+                                          ("reward", "train/reward", ".2f"),
+                                          ("success", "eval/success", ".2f")),
+                                   extra=eval_row(result) if evaluator is not None else None)
+                if run_log.save_or_stop(mgr, u, iteration, checkpoint_tree(state), stop):
+                    break
+        except KeyboardInterrupt:
+            last = last_alive((pending, state), lambda t: bool(params_finite(t)))
+            if last is not None:
+                run_log.save_now(mgr, int(last.iteration), checkpoint_tree(last))
+            raise
         mgr.wait_until_finished()
     if evaluator is not None:  # the final result (also for a call that had nothing left to do)
         if result is None:

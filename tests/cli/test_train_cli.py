@@ -35,3 +35,38 @@ def test_defaults_are_the_method_cards():
 def test_bad_values_are_refused(field, value):
     with pytest.raises(ValueError, match=r"--init-std must be > 0"):
         run_config(TrainTeacher(out=Path("runs/x"), network="mlp", **{field: value}))
+
+
+@pytest.mark.parametrize("flags, words", [
+    (["--num-envs", "0"], "num_envs = 0"), (["--checkpoint-every", "0"], "checkpoint_every = 0"),
+    (["--rollout-steps", "-1"], "rollout_steps = -1"), (["--devices", "64"], "--devices 64"),
+])
+def test_bad_sizes_end_in_one_line_before_anything_is_written(tmp_path, capsys, flags, words):
+    from ghost_jax.cli.main import main
+
+    out = tmp_path / "run"
+    assert main(["train", "teacher", "--out", str(out), "--network", "mlp", *flags]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and words in err and err.count("\n") == 1
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("raised, code, words", [
+    ("nonfinite", 1, "error: parameters became non-finite at update 3"),
+    ("interrupt", 130, "interrupted"),
+])
+def test_stopped_training_ends_in_one_line(tmp_path, capsys, monkeypatch, raised, code, words):
+    from ghost_jax.cli.main import main
+    from ghost_jax.runs import NonFiniteParams
+    from ghost_jax.teacher import loop
+
+    def stop(*args, **kwargs):
+        if raised == "nonfinite":
+            raise NonFiniteParams("parameters became non-finite at update 3; newest checkpoint "
+                                  "kept")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(loop, "train", stop)
+    assert main(["train", "teacher", "--out", str(tmp_path / "r"), "--network", "mlp"]) == code
+    err = capsys.readouterr().err
+    assert err.startswith(words) and err.count("\n") == 1

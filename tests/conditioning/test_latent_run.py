@@ -115,5 +115,12 @@ def test_cli_train_latent(tmp_path, capsys):
     assert main(["train", "latent", "--out", str(out), "--steps", "3", "--latent-dim", "4",
                  "--hidden", "16", "--batch-size", "16", "--window", "4"]) == 0
     assert load_latent_run(out)[0].latent_dim == 4
-    assert main(["train", "latent", "--out", str(out), "--preview", "nope"]) == 2
+    capsys.readouterr()
+    # a second training into it would change the latents its students were distilled with
+    before = (out / "params.msgpack").read_bytes()
+    assert main(["train", "latent", "--out", str(out), "--steps", "3"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.endswith("already holds a latent run; choose another --out")
+    assert (out / "params.msgpack").read_bytes() == before
+    assert main(["train", "latent", "--out", str(tmp_path / "x"), "--preview", "nope"]) == 2
     assert capsys.readouterr().err.startswith("error: preview clip 'nope'")

@@ -157,9 +157,11 @@ def test_loading_needs_no_jax(tmp_path, g1_policy):
     subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
 
 
-def _rewrite(src, dst, meta_edit=None, drop=()):
+def _rewrite(src, dst, meta_edit=None, drop=(), nan=()):
     with np.load(src, allow_pickle=False) as z:
         arrays = {k: z[k] for k in z.files if k not in drop}
+    for k in nan:
+        arrays[k] = np.full_like(arrays[k], np.nan)
     meta = json.loads(str(arrays.pop("meta")[()]))
     if meta_edit:
         meta_edit(meta)
@@ -207,6 +209,8 @@ def test_bad_files_raise_clear_errors(tmp_path, g1_policy):
     cases["params"] = (_rewrite(good, tmp_path / "w.npz", wrong_kind), "do not form")
     cases["param_missing"] = (_rewrite(good, tmp_path / "pm.npz", drop=(bad_param,)),
                               bad_param)
+    cases["param_nan"] = (_rewrite(good, tmp_path / "pn.npz", nan=(bad_param,)),
+                          f"array {bad_param!r} holds NaN or inf")
     for name, (path, words) in cases.items():
         with pytest.raises(PolicyFileError) as err:
             load_policy_file(path)

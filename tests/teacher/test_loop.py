@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 
 import numpy as np
+import pytest
 
 from ghost_jax.envs.config import TrackingConfig
 from ghost_jax.nets.actor_critic import NetworkConfig
@@ -25,7 +27,7 @@ def _cfg(total_steps: int, max_minutes: float | None, eval_every: int | None = N
                           eval_every=eval_every)
 
 
-def test_train_interrupt_resume(tmp_path):
+def test_train_interrupt_resume(tmp_path, monkeypatch):
     run = tmp_path / "run"
     # A zero-minute budget stops after the first update, as an interrupted run would.
     first = loop.train(_cfg(total_steps=48, max_minutes=0.0, eval_every=3), run)
@@ -35,16 +37,49 @@ def test_train_interrupt_resume(tmp_path):
     assert saved["teacher"]["num_envs"] == 4
     assert sorted(p.name for p in (run / "checkpoints").iterdir()) == ["1"]
 
-    resumed = loop.train(_cfg(total_steps=64, max_minutes=None, eval_every=2), run,
-                         resume=True)
-    assert int(resumed.iteration) == 4  # 64 steps / 16 per iteration, continued from 1
+    # Training into it again without --resume would mix two runs: refused, nothing touched.
+    with pytest.raises(ValueError, match="already holds a teacher run: pass --resume"):
+        loop.train(_cfg(total_steps=48, max_minutes=None), run)
+    assert json.loads((run / "config.json").read_text()) == saved
+    # A row logged by an update whose checkpoint was lost (the process was killed between the
+    # two): the resume drops it instead of logging iteration 2 twice.
+    with (run / "metrics.csv").open() as f:
+        header = next(csv.reader(f))
+    with (run / "metrics.csv").open("a", newline="") as f:
+        csv.DictWriter(f, header).writerow({k: 2 if k == "iteration" else 1e6 for k in header})
+
+    # Ctrl-C after update 3 has been logged: the loop saves it, then lets the interrupt through.
+    def interrupt_at_3(self, metrics, **kw):
+        row = log_update(self, metrics, **kw)
+        if kw["iteration"] == 3:
+            raise KeyboardInterrupt
+        return row
+
+    log_update = loop.RunLog.log_update
+    monkeypatch.setattr(loop.RunLog, "log_update", interrupt_at_3)
+    with pytest.raises(KeyboardInterrupt):
+        loop.train(_cfg(total_steps=64, max_minutes=None, eval_every=2), run, resume=True,
+                   log=lambda *_: None)
+    monkeypatch.undo()
+    assert "3" in {p.name for p in (run / "checkpoints").iterdir()}
+
+    notes = []
+    resumed = loop.train(dataclasses.replace(_cfg(total_steps=64, max_minutes=None,
+                                                  eval_every=2), seed=5),
+                         run, resume=True, log=notes.append)
+    assert "resumed from iteration 3" in notes
+    assert any(n.startswith("note: --resume continues with the run's config.json") and
+               "seed: run 0, given 5" in n for n in notes)
+    assert json.loads((run / "config.json").read_text())["seed"] == 0
+    assert int(resumed.iteration) == 4  # 64 steps / 16 per iteration, continued from 3
     rows = list(csv.DictReader((run / "metrics.csv").open()))
     assert [int(float(r["iteration"])) for r in rows] == [1, 2, 3, 4]
     # wall_s restarts with each call (the budget's clock); run_wall_s adds the earlier calls'.
     wall = np.array([float(r["wall_s"]) for r in rows])
     run_wall = np.array([float(r["run_wall_s"]) for r in rows])
-    assert run_wall[0] == wall[0]
-    np.testing.assert_allclose(run_wall[1:], wall[0] + wall[1:], rtol=1e-9)
+    assert run_wall[0] == wall[0]  # rows 1 | 2, 3 | 4 come from three calls
+    np.testing.assert_allclose(run_wall[1:3], wall[0] + wall[1:3], rtol=1e-9)
+    np.testing.assert_allclose(run_wall[3], run_wall[2] + wall[3], rtol=1e-9)
     assert np.all(np.diff(run_wall) > 0)
     # Evaluated at the first call's stop, then every 2 updates and after the last: success vs
     # wall-clock in the training rows, NaN where not evaluated.
