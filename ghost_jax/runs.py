@@ -46,7 +46,16 @@ def params_finite(params: Any) -> jax.Array:
 
 def restore_newest(ckpt_dir: Path, tree: Any, valid: Callable[[Any], bool] | None = None,
                    log: Log = print, set_aside: bool = False) -> Any | None:
-    """The newest usable checkpoint in ``ckpt_dir`` shaped like ``tree`` (None if there is none).
+    """The newest usable checkpoint in ``ckpt_dir`` shaped like ``tree`` (None if there is none);
+    ``restore_newest_step`` without the step."""
+    found = restore_newest_step(ckpt_dir, tree, valid, log, set_aside)
+    return None if found is None else found[1]
+
+
+def restore_newest_step(ckpt_dir: Path, tree: Any, valid: Callable[[Any], bool] | None = None,
+                        log: Log = print, set_aside: bool = False,
+                        partial: bool = False) -> tuple[int, Any] | None:
+    """(step, tree) of the newest usable checkpoint in ``ckpt_dir`` (None if there is none).
 
     ``tree`` holds arrays or ``jax.ShapeDtypeStruct``s (``jax.eval_shape``). Every leaf is
     restored onto this process's default device, whatever devices saved it (a run trained on a
@@ -56,25 +65,31 @@ def restore_newest(ckpt_dir: Path, tree: Any, valid: Callable[[Any], bool] | Non
     is skipped with a note and the one before it is used. ``set_aside`` (for a resume, which
     will save again) moves skipped ones to ``<ckpt_dir>.skipped/`` so that new saves of those
     steps are not refused as older than them. Checkpoints that exist but none usable raise
-    ``UnusableCheckpoints``.
+    ``UnusableCheckpoints``. ``partial``: restore only the leaves ``tree`` names, as NumPy arrays
+    (an export reads the actor out of a whole train state without a device).
     """
     ckpt_dir = Path(ckpt_dir).resolve()
     if not ckpt_dir.is_dir():
         return None
-    device = jax.sharding.SingleDeviceSharding(jax.devices()[0])
-    target = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=device), tree)
+    if partial:
+        as_numpy = jax.tree.map(lambda _: ocp.RestoreArgs(restore_type=np.ndarray), tree)
+        args = ocp.args.PyTreeRestore(tree, restore_args=as_numpy, partial_restore=True)
+    else:
+        device = jax.sharding.SingleDeviceSharding(jax.devices()[0])
+        args = ocp.args.StandardRestore(jax.tree.map(
+            lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=device), tree))
     skipped: list[int] = []
     with ocp.CheckpointManager(ckpt_dir) as mgr:
         steps = sorted(mgr.all_steps(), reverse=True)
         restored = None
         for step in steps:
             try:
-                candidate = mgr.restore(step, args=ocp.args.StandardRestore(target))
+                candidate = mgr.restore(step, args=args)
             except Exception as err:  # orbax/tensorstore raise many types for damaged files
                 why = f"unreadable ({type(err).__name__}: {str(err).splitlines()[0][:120]})"
             else:
                 if valid is None or valid(candidate):
-                    restored = candidate
+                    restored = (step, candidate)
                     break
                 why = "non-finite parameters"
             log(f"note: checkpoint {step} in {ckpt_dir} skipped: {why}")

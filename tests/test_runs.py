@@ -4,6 +4,7 @@ checks that keep a run from being overwritten or resumed with other settings unn
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import orbax.checkpoint as ocp
@@ -19,6 +20,7 @@ from ghost_jax.runs import (
     last_alive,
     params_finite,
     restore_newest,
+    restore_newest_step,
     resume_differences,
 )
 
@@ -71,6 +73,19 @@ def test_restore_skips_nonfinite_and_unreadable_checkpoints(tmp_path):
     _save(bad, {5: jnp.full(3, jnp.inf)})
     with pytest.raises(UnusableCheckpoints, match=r"none of the checkpoints \[5\] is usable"):
         restore_newest(bad, tree, finite, notes.append)
+
+
+def test_partial_restore_reads_a_subtree_as_numpy(tmp_path):
+    """What an export does: the actor out of a whole train state, without a device."""
+    ckpt = (tmp_path / "checkpoints").resolve()
+    with ocp.CheckpointManager(ckpt) as mgr:
+        for step, w in ((1, 1.0), (2, np.nan)):
+            mgr.save(step, args=ocp.args.StandardSave({"w": jnp.full(3, w), "opt": jnp.ones(4)}))
+        mgr.wait_until_finished()
+    item = {"w": jax.ShapeDtypeStruct((3,), np.float32)}
+    step, tree = restore_newest_step(ckpt, item, lambda t: bool(np.all(np.isfinite(t["w"]))),
+                                     log=lambda *_: None, partial=True)
+    assert step == 1 and set(tree) == {"w"} and isinstance(tree["w"], np.ndarray)
 
 
 def test_last_alive_skips_donated_and_rejected_states():

@@ -21,7 +21,7 @@ import os
 import time
 import zipfile
 import zlib
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -290,19 +290,21 @@ def export_policy(run_dir: str | os.PathLike, out_path: str | os.PathLike) -> Po
     return dataclasses.replace(pf, path=Path(out_path))
 
 
-def policy_file_from_run(run_dir: str | os.PathLike) -> PolicyFile:
-    """The ``PolicyFile`` of the newest checkpoint of teacher run ``run_dir`` (not written).
+def policy_file_from_run(run_dir: str | os.PathLike, log: Callable[[str], None] = print
+                         ) -> PolicyFile:
+    """The ``PolicyFile`` of the newest usable checkpoint of teacher run ``run_dir`` (not
+    written; unreadable or non-finite checkpoints are skipped with a note, ``log``).
 
     Only the actor parameters, the actor normaliser and the iteration are read back (an orbax
     partial restore against shapes from ``jax.eval_shape``), so nothing is compiled, no motion
     is loaded and checkpoints with extra or older train-state fields still export.
     """
     import jax
-    import orbax.checkpoint as ocp
 
     from ghost_jax.envs import observations as O
     from ghost_jax.nets.actor_critic import make_actor_critic
     from ghost_jax.robots import load_robot
+    from ghost_jax.runs import restore_newest_step
     from ghost_jax.teacher import loop
 
     run_dir = Path(run_dir)
@@ -320,14 +322,12 @@ def policy_file_from_run(run_dir: str | os.PathLike) -> PolicyFile:
     item = {"ppo": {"params": {"actor": shapes["actor"]}},
             "actor_norm": {"mean": vec, "std": vec},
             "iteration": jax.ShapeDtypeStruct((), np.int32)}
-    as_numpy = jax.tree.map(lambda _: ocp.RestoreArgs(restore_type=np.ndarray), item)
-    ckpt_dir = (run_dir / "checkpoints").resolve()
-    with ocp.CheckpointManager(ckpt_dir) as mgr:
-        step = mgr.latest_step() if ckpt_dir.is_dir() else None
-        if step is None:
-            raise FileNotFoundError(f"{run_dir}: no checkpoint to export")
-        saved = mgr.restore(step, args=ocp.args.PyTreeRestore(
-            item, restore_args=as_numpy, partial_restore=True))
+    found = restore_newest_step(
+        run_dir / "checkpoints", item, partial=True, log=log,
+        valid=lambda t: all(np.all(np.isfinite(x)) for x in jax.tree.leaves(t["ppo"]["params"])))
+    if found is None:
+        raise FileNotFoundError(f"{run_dir}: no checkpoint to export")
+    step, saved = found
     norm = cfg.teacher.normalize_obs
     iteration = int(saved["iteration"])
     return build_policy_file(
