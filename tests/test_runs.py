@@ -117,3 +117,29 @@ def test_resume_differences():
     assert resume_differences(saved, given) == [
         'motions: run [], given ["a.csv"]', "teacher.hidden: run [512, 256], given [32]"]
     assert resume_differences(saved, saved) == []
+
+
+def test_resumed_log_drops_rows_after_the_restored_checkpoint(tmp_path):
+    import csv
+
+    from ghost_jax.runs import RunLog
+
+    def write(rows):
+        with (tmp_path / "metrics.csv").open("w", newline="") as f:
+            w = csv.DictWriter(f, ["iteration", "env_steps", "run_wall_s"])
+            w.writeheader()
+            w.writerows(rows)
+
+    def rows():
+        return [int(r["iteration"]) for r in csv.DictReader((tmp_path / "metrics.csv").open())]
+
+    logged = [{"iteration": i, "env_steps": 16 * i, "run_wall_s": 10.0 * i} for i in (1, 2, 3)]
+    write(logged)
+    kw = dict(checkpoint_every=1, max_minutes=None, t0=0.0, log=lambda *_: None)
+    with RunLog(tmp_path, "t", 5, 2, True, resumed_iteration=2, **kw) as log:
+        assert log.wall_before == 20.0  # the kept rows' clock goes on
+    assert rows() == [1, 2]
+    write(logged)
+    with RunLog(tmp_path, "t", 5, 0, True, resumed_iteration=0, **kw) as log:  # no checkpoint
+        assert log.wall_before == 0.0
+    assert rows() == []

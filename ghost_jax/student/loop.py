@@ -297,8 +297,8 @@ def train_student(
         restored = restore_latest(ckpt_dir, state, log, set_aside=True)
         if restored is not None:
             state = state.replace(**restored)
-            resumed = int(state.iteration)
-            log(f"resumed from iteration {resumed}")
+            log(f"resumed from iteration {int(state.iteration)}")
+        resumed = int(state.iteration)  # 0 without a checkpoint: earlier rows are dropped
     run_dir.mkdir(parents=True, exist_ok=True)  # every check passed: the run exists from here
     config_path.write_text(json.dumps(config_to_dict(cfg), indent=1))
     update = compiling.result()

@@ -196,8 +196,8 @@ def train(cfg: RunConfig, run_dir: Path, resume: bool = False, log: Log = print)
         restored = restore_latest(ckpt_dir, state, log, set_aside=True)
         if restored is not None:
             state = restored
-            resumed = int(state.iteration)
-            log(f"resumed from iteration {resumed}")
+            log(f"resumed from iteration {int(state.iteration)}")
+        resumed = int(state.iteration)  # 0 without a checkpoint: earlier rows are dropped
     if cfg.devices > 1:
         from ghost_jax.teacher.parallel import make_mesh, shard_train_state
 
