@@ -11,6 +11,8 @@ from __future__ import annotations
 import csv
 import json
 import re
+import signal
+import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -36,6 +38,11 @@ class NonFiniteParams(RuntimeError):
 
 class UnusableCheckpoints(RuntimeError):
     """A run has checkpoints, but none can be read or has finite parameters."""
+
+
+# What orbax/tensorstore raise for a checkpoint whose files are damaged (truncated, overwritten,
+# partly deleted); a restore skips such a checkpoint, and lets anything else (OOM, I/O) through.
+DAMAGED = (ValueError, KeyError, TypeError, IndexError, EOFError, FileNotFoundError)
 
 
 @jax.jit
@@ -85,7 +92,7 @@ def restore_newest_step(ckpt_dir: Path, tree: Any, valid: Callable[[Any], bool] 
         for step in steps:
             try:
                 candidate = mgr.restore(step, args=args)
-            except Exception as err:  # orbax/tensorstore raise many types for damaged files
+            except DAMAGED as err:  # a damaged file; other errors (OOM, I/O) propagate
                 why = f"unreadable ({type(err).__name__}: {str(err).splitlines()[0][:120]})"
             else:
                 if valid is None or valid(candidate):
@@ -97,10 +104,13 @@ def restore_newest_step(ckpt_dir: Path, tree: Any, valid: Callable[[Any], bool] 
     if steps and restored is None:
         raise UnusableCheckpoints(f"{ckpt_dir}: none of the checkpoints {steps} is usable")
     if set_aside:
+        aside = ckpt_dir.with_name(ckpt_dir.name + ".skipped")
         for step in skipped:
-            aside = ckpt_dir.with_name(ckpt_dir.name + ".skipped")
             aside.mkdir(exist_ok=True)
-            (ckpt_dir / str(step)).rename(aside / str(step))
+            target, n = aside / str(step), 1
+            while target.exists():  # a step set aside before, saved again and damaged again
+                target, n = aside / f"{step}.{n}", n + 1
+            (ckpt_dir / str(step)).rename(target)
     return restored
 
 
@@ -158,8 +168,8 @@ def resume_note(saved: Mapping[str, Any], given: Mapping[str, Any]) -> str | Non
     diffs = resume_differences(saved, given)
     if not diffs:
         return None
-    return ("note: --resume continues with the run's config.json; these settings of this "
-            "command are not used: " + "; ".join(diffs))
+    return ("note: --resume continues with the run's config.json; where this command's settings "
+            "(its flags or their defaults) differ, the run's are used: " + "; ".join(diffs))
 
 
 def read_run_config(run_dir: Path) -> dict:
@@ -288,14 +298,16 @@ class RunLog:
         self.csv_path = Path(run_dir) / "metrics.csv"
         self._new_csv = not (resume and self.csv_path.exists())
         purge = None
-        if self._new_csv:
-            self.wall_before = 0.0
+        if self._new_csv:  # a fresh log: TensorBoard events of an earlier call go too
+            self.wall_before, purge = 0.0, 0
         else:
             kept, dropped = _rows_up_to(self.csv_path, resumed_iteration)
             self.wall_before = run_wall(kept[-1]) if kept else 0.0
             if dropped:  # TensorBoard forgets events from this step on (keyed by env_steps)
                 purge = int(float(kept[-1]["env_steps"])) + 1 if kept else 0
         self._writer = SummaryWriter(str(Path(run_dir) / "tb"), purge_step=purge)
+        self.interrupted = False  # Ctrl-C came: save and stop after the update in flight
+        self._old_sigint: Any = None
         self._fields: list[str] | None = None
         self._bar = Progress(
             TextColumn(f"[bold]{name}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
@@ -305,12 +317,25 @@ class RunLog:
 
     def __enter__(self) -> RunLog:
         self._bar.__enter__()
+        if threading.current_thread() is threading.main_thread():  # signals reach only it
+            self._old_sigint = signal.signal(signal.SIGINT, self._on_sigint)
         return self
 
     def __exit__(self, kind: type[BaseException] | None, err: BaseException | None,
                  tb: TracebackType | None) -> None:
+        if self._old_sigint is not None:
+            signal.signal(signal.SIGINT, self._old_sigint)
         self._bar.__exit__(kind, err, tb)
         self._writer.close()
+
+    def _on_sigint(self, signum: int, frame: Any) -> None:
+        """The first Ctrl-C asks the loop to finish its update, save it and stop (the update's
+        input buffers are donated, so stopping inside it could leave nothing to save); a
+        second one interrupts at once."""
+        if self.interrupted:
+            raise KeyboardInterrupt
+        self.interrupted = True
+        self.log("interrupt: finishing this update, then saving (Ctrl-C again: stop now)")
 
     def write(self, row: dict[str, float], info: str) -> None:
         """One update's scalars (keyed by ``row["env_steps"]`` in TensorBoard) and bar text.
@@ -362,12 +387,17 @@ class RunLog:
         return row
 
     def save_now(self, mgr: ocp.CheckpointManager, iteration: int, tree: Any) -> None:
-        """Save ``tree`` as checkpoint ``iteration`` unless it is saved already, and wait (an
-        interrupted call keeps its last finished update)."""
+        """Save ``tree`` as checkpoint ``iteration`` unless it is saved already, and wait (a
+        call stopped by a second Ctrl-C keeps its last finished update)."""
         if mgr.latest_step() != iteration:
             mgr.save(iteration, args=ocp.args.StandardSave(tree), force=True)
         mgr.wait_until_finished()
         self.log(f"interrupted: checkpoint {iteration} saved; continue with --resume")
+
+    def nothing_saved(self, mgr: ocp.CheckpointManager) -> None:
+        """Say so when a second Ctrl-C came inside an update (its input was donated)."""
+        self.log(f"interrupted inside an update: nothing newer than checkpoint "
+                 f"{mgr.latest_step()} saved; continue with --resume")
 
     def out_of_time(self) -> bool:
         """The call's wall-clock budget is spent."""
@@ -376,15 +406,20 @@ class RunLog:
     def save_or_stop(self, mgr: ocp.CheckpointManager, update: int, iteration: int,
                      tree: Any, out_of_time: bool | None = None) -> bool:
         """Save ``tree`` as checkpoint ``iteration`` when due (every ``checkpoint_every``
-        updates, after the last one, or when the budget is spent); True: budget spent, stop.
+        updates, after the last one, when the budget is spent or after a Ctrl-C); True: stop
+        (budget spent or ``interrupted``; the loop then raises ``KeyboardInterrupt``).
 
         ``out_of_time``: the caller's reading of ``out_of_time()`` for this update (so that
         what it did for a final update and this stop agree); None reads it now.
         """
         out_of_time = self.out_of_time() if out_of_time is None else out_of_time
-        if (update + 1) % self.checkpoint_every == 0 or update + 1 == self.total or out_of_time:
+        stop = out_of_time or self.interrupted
+        if (update + 1) % self.checkpoint_every == 0 or update + 1 == self.total or stop:
             mgr.save(iteration, args=ocp.args.StandardSave(tree))
-        if out_of_time:
+        if self.interrupted:
+            mgr.wait_until_finished()
+            self.log(f"interrupted: checkpoint {iteration} saved; continue with --resume")
+        elif out_of_time:
             self.log(f"stopping at the {self.max_minutes} min budget (iteration {iteration}); "
                      "continue with --resume")
-        return out_of_time
+        return stop

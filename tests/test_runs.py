@@ -68,6 +68,10 @@ def test_restore_skips_nonfinite_and_unreadable_checkpoints(tmp_path):
     restore_newest(ckpt, tree, finite, notes.append, set_aside=True)  # a resume sets them aside
     assert sorted(p.name for p in ckpt.iterdir()) == ["1"]
     assert sorted(p.name for p in (tmp_path / "checkpoints.skipped").iterdir()) == ["2", "3"]
+    _save(ckpt, {3: jnp.full(3, jnp.nan)})  # the resumed run saved 3 again, non-finite again
+    restore_newest(ckpt, tree, finite, notes.append, set_aside=True)
+    assert sorted(p.name for p in (tmp_path / "checkpoints.skipped").iterdir()) == [
+        "2", "3", "3.1"]
     assert restore_newest(tmp_path / "none", tree) is None
     bad = (tmp_path / "bad").resolve()
     _save(bad, {5: jnp.full(3, jnp.inf)})

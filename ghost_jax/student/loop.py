@@ -32,6 +32,7 @@ from ghost_jax.conditioning.latent_run import check_latent_fits, load_latent_run
 from ghost_jax.conditioning.motion_ae import encode_library
 from ghost_jax.envs.tracking import TrackingEnv
 from ghost_jax.runs import (
+    DAMAGED,
     Log,
     NonFiniteParams,
     RunLog,
@@ -201,13 +202,19 @@ def _saved(state: StudentState) -> dict:
 
 
 def _checkpoint_keys(ckpt_dir: Path) -> set[str] | None:
-    """Top-level keys of the newest checkpoint in ``ckpt_dir`` (None if there is none)."""
+    """Top-level keys of the newest checkpoint in ``ckpt_dir`` whose metadata reads (None if
+    there is none)."""
     if not Path(ckpt_dir).is_dir():
         return None
     with ocp.CheckpointManager(Path(ckpt_dir).resolve(),
                                item_handlers=ocp.StandardCheckpointHandler()) as mgr:
-        step = mgr.latest_step()
-        return None if step is None else set(mgr.item_metadata(step).keys())
+        steps = sorted(mgr.all_steps(), reverse=True)
+        for step in steps:  # a damaged newest checkpoint: the restore skips it too
+            try:
+                return set(mgr.item_metadata(step).keys())
+            except DAMAGED:
+                continue
+        return None if not steps else set()
 
 
 def restore_latest(ckpt_dir: Path, template: StudentState, log: Log = print,
@@ -329,6 +336,10 @@ def train_student(
             last = last_alive((pending, state), lambda t: bool(params_finite(t.params)))
             if last is not None:
                 run_log.save_now(mgr, int(last.iteration), _saved(last))
+            else:
+                run_log.nothing_saved(mgr)
             raise
         mgr.wait_until_finished()
+    if run_log.interrupted:  # Ctrl-C: saved after the update it came in; stop like one
+        raise KeyboardInterrupt
     return state

@@ -139,7 +139,8 @@ def check_run_config(cfg: RunConfig) -> None:
     built or written."""
     t = cfg.teacher
     check_positive(num_envs=t.num_envs, rollout_steps=t.rollout_steps,
-                   iterations_per_update=t.iterations_per_update, steps=cfg.total_steps,
+                   iterations_per_update=t.iterations_per_update, num_epochs=t.num_epochs,
+                   num_minibatches=t.num_minibatches, num_bins=t.num_bins, steps=cfg.total_steps,
                    checkpoint_every=cfg.checkpoint_every, keep=cfg.keep, devices=cfg.devices)
     check_positive(allow_zero=True, minutes=cfg.max_minutes, eval_every=cfg.eval_every)
     if cfg.devices > len(jax.devices()):
@@ -247,8 +248,12 @@ def train(cfg: RunConfig, run_dir: Path, resume: bool = False, log: Log = print)
             last = last_alive((pending, state), lambda t: bool(params_finite(t)))
             if last is not None:
                 run_log.save_now(mgr, int(last.iteration), checkpoint_tree(last))
+            else:
+                run_log.nothing_saved(mgr)
             raise
         mgr.wait_until_finished()
+    if run_log.interrupted:  # Ctrl-C: saved after the update it came in; stop like one
+        raise KeyboardInterrupt
     if evaluator is not None:  # the final result (also for a call that had nothing left to do)
         if result is None:
             result = evaluator(_policy_params(state))

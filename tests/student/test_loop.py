@@ -211,3 +211,18 @@ def test_a_teacher_that_trained_on_is_reported():
     assert loop.check_teacher_iteration(recorded, 70, notes.append) == 40
     assert notes == ["note: the teacher run t trained on since this student began: distilled "
                      "from its iteration 40, its newest checkpoint is iteration 70"]
+
+
+def test_checkpoint_keys_read_past_a_damaged_newest_checkpoint(tmp_path):
+    import jax.numpy as jnp
+    import orbax.checkpoint as ocp
+
+    ckpt = (tmp_path / "checkpoints").resolve()
+    with ocp.CheckpointManager(ckpt) as mgr:
+        for step in (1, 2):
+            mgr.save(step, args=ocp.args.StandardSave({"params": jnp.ones(2), "key": step}))
+        mgr.wait_until_finished()
+    for f in (ckpt / "2").rglob("*"):  # step 2 overwritten, its metadata too
+        if f.is_file() and f.stat().st_size > 0:
+            f.write_bytes(b"\xff" * f.stat().st_size)
+    assert loop._checkpoint_keys(ckpt) == {"params", "key"}

@@ -5,6 +5,8 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
+import os
+import signal
 
 import numpy as np
 import pytest
@@ -48,19 +50,21 @@ def test_train_interrupt_resume(tmp_path, monkeypatch):
     with (run / "metrics.csv").open("a", newline="") as f:
         csv.DictWriter(f, header).writerow({k: 2 if k == "iteration" else 1e6 for k in header})
 
-    # Ctrl-C after update 3 has been logged: the loop saves it, then lets the interrupt through.
+    # Ctrl-C (a real SIGINT) during update 3: the loop finishes and saves it, then stops with
+    # KeyboardInterrupt.
     def interrupt_at_3(self, metrics, **kw):
-        row = log_update(self, metrics, **kw)
         if kw["iteration"] == 3:
-            raise KeyboardInterrupt
-        return row
+            os.kill(os.getpid(), signal.SIGINT)
+        return log_update(self, metrics, **kw)
 
     log_update = loop.RunLog.log_update
     monkeypatch.setattr(loop.RunLog, "log_update", interrupt_at_3)
+    notes = []
     with pytest.raises(KeyboardInterrupt):
         loop.train(_cfg(total_steps=64, max_minutes=None, eval_every=2), run, resume=True,
-                   log=lambda *_: None)
+                   log=notes.append)
     monkeypatch.undo()
+    assert "interrupted: checkpoint 3 saved; continue with --resume" in notes
     assert "3" in {p.name for p in (run / "checkpoints").iterdir()}
 
     notes = []
