@@ -199,10 +199,12 @@ def train(cfg: RunConfig, run_dir: Path, resume: bool = False, log: Log = print)
             state = restored
             log(f"resumed from iteration {int(state.iteration)}")
         resumed = int(state.iteration)  # 0 without a checkpoint: earlier rows are dropped
+    train_env = env  # what the update reads; the evaluator keeps the one-device env
     if cfg.devices > 1:
-        from ghost_jax.teacher.parallel import make_mesh, shard_train_state
+        from ghost_jax.teacher.parallel import make_mesh, replicate, shard_train_state
 
-        state = shard_train_state(state, make_mesh(cfg.devices))
+        mesh = make_mesh(cfg.devices)
+        state, train_env = shard_train_state(state, mesh), replicate(env, mesh)
     run_dir.mkdir(parents=True, exist_ok=True)  # every check passed: the run exists from here
     config_path.write_text(json.dumps(run_config_to_dict(cfg), indent=1))
     if compiling is not None:
@@ -221,7 +223,7 @@ def train(cfg: RunConfig, run_dir: Path, resume: bool = False, log: Log = print)
         try:
             for u in range(first, total):
                 tu = time.time()
-                pending, metrics = update(state, hyper, env)  # donates state's buffers
+                pending, metrics = update(state, hyper, train_env)  # donates state's buffers
                 if not bool(params_finite(pending)):
                     raise NonFiniteParams(
                         f"parameters became non-finite at update {u}; newest checkpoint kept")

@@ -4,11 +4,14 @@ Environments (the leading axis of every ``env_state`` leaf) are split over a 1-D
 ``"data"``; parameters, optimiser and normaliser states are replicated. The compiled update is
 then one SPMD program: rollouts run where their envs live, and the global-batch loss (a mean
 over all envs' samples) makes XLA average the gradients across devices, so N devices compute
-the same update as one device with the same global batch. Under ``jax.distributed`` the same
+the same update as one device with the same global batch. The env's arrays (model, motion
+library) are replicated too (``replicate``). Under ``jax.distributed`` the same
 code spans hosts (``jax.devices()`` then lists every host's devices).
 """
 
 from __future__ import annotations
+
+from typing import TypeVar
 
 import jax
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
@@ -16,6 +19,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from ghost_jax.teacher.train import TrainState
 
 DATA_AXIS = "data"
+T = TypeVar("T")
 
 
 def make_mesh(num_devices: int) -> Mesh:
@@ -24,6 +28,12 @@ def make_mesh(num_devices: int) -> Mesh:
     if num_devices > len(available):
         raise ValueError(f"--devices {num_devices}: only {len(available)} device(s) visible")
     return Mesh(available[:num_devices], (DATA_AXIS,))
+
+
+def replicate(tree: T, mesh: Mesh) -> T:
+    """Every array leaf of ``tree`` (e.g. the env: model, motion library) copied to every
+    device of ``mesh``, so a jitted update sees one device set for all its arguments."""
+    return jax.device_put(tree, NamedSharding(mesh, PartitionSpec()))
 
 
 def shard_train_state(state: TrainState, mesh: Mesh) -> TrainState:

@@ -50,3 +50,37 @@ def test_two_devices_match_one():
         assert abs(a - b) <= 1e-4 * max(1.0, abs(a)), (one["loss"], two["loss"])
     for a, b in zip(one["reward"], two["reward"], strict=True):
         assert abs(a - b) <= 1e-5, (one["reward"], two["reward"])
+
+
+TRACKING_SCRIPT = textwrap.dedent("""
+    import jax
+    from ghost_jax.envs.config import TrackingConfig
+    from ghost_jax.nets.actor_critic import NetworkConfig
+    from ghost_jax.teacher import loop
+    from ghost_jax.teacher.parallel import make_mesh, replicate, shard_train_state
+    from ghost_jax.teacher.train import TeacherConfig, TeacherHyper, make_train
+
+    cfg = loop.RunConfig(
+        teacher=TeacherConfig(num_envs=4, rollout_steps=2, num_epochs=1, num_minibatches=2,
+                              iterations_per_update=1, num_bins=2,
+                              network=NetworkConfig(kind="mlp", actor_hidden=(8,),
+                                                    critic_hidden=(8,))),
+        env=TrackingConfig(future_steps=(1,)), devices=2)
+    env = loop.build_env(cfg)
+    teacher = make_train(cfg.teacher, env)
+    state = jax.jit(teacher.init)(jax.random.PRNGKey(0), TeacherHyper(), env)
+    mesh = make_mesh(2)
+    state, env = shard_train_state(state, mesh), replicate(env, mesh)
+    jax.jit(teacher.update).lower(state, TeacherHyper(), env)  # device sets agree
+    print("ok")
+""")
+
+
+def test_tracking_env_lowers_on_two_devices():
+    """The real env's arrays (model, library) live on the mesh too: ``--devices 2`` used to
+    fail with "incompatible devices" (env.model on device 0, the state on devices 0 and 1)."""
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2",
+               JAX_PLATFORMS="cpu")
+    res = subprocess.run([sys.executable, "-c", TRACKING_SCRIPT], env=env, capture_output=True,
+                         text=True, timeout=600)
+    assert res.returncode == 0 and res.stdout.strip().endswith("ok"), res.stderr[-2000:]
