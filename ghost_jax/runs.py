@@ -18,7 +18,7 @@ from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from types import TracebackType
-from typing import Any
+from typing import Any, TypeVar
 
 import jax
 import jax.numpy as jnp
@@ -30,6 +30,7 @@ from tensorboardX import SummaryWriter
 from ghost_jax.motion.formats import motion_stem
 
 Log = Callable[[str], None]
+C = TypeVar("C")
 
 
 class NonFiniteParams(RuntimeError):
@@ -163,13 +164,15 @@ def resume_differences(saved: Mapping[str, Any], given: Mapping[str, Any],
     return out
 
 
-def resume_note(saved: Mapping[str, Any], given: Mapping[str, Any]) -> str | None:
-    """The note a resume prints when the command's settings differ from the run's."""
-    diffs = resume_differences(saved, given)
-    if not diffs:
-        return None
-    return ("note: --resume continues with the run's config.json; where this command's settings "
-            "(its flags or their defaults) differ, the run's are used: " + "; ".join(diffs))
+def resume_config(saved: C, given: C, to_dict: Callable[[C], dict], log: Log = print) -> C:
+    """``saved`` (the run's config, the command's per-call settings applied), after noting
+    where the command's settings differ from it (``resume_differences``)."""
+    diffs = resume_differences(to_dict(saved), to_dict(given))
+    if diffs:
+        log("note: --resume continues with the run's config.json; where this command's "
+            "settings (its flags or their defaults) differ, the run's are used: "
+            + "; ".join(diffs))
+    return saved
 
 
 def read_run_config(run_dir: Path) -> dict:
@@ -386,18 +389,22 @@ class RunLog:
         self.write(row, info)
         return row
 
-    def save_now(self, mgr: ocp.CheckpointManager, iteration: int, tree: Any) -> None:
-        """Save ``tree`` as checkpoint ``iteration`` unless it is saved already, and wait (a
-        call stopped by a second Ctrl-C keeps its last finished update)."""
+    def save_last(self, mgr: ocp.CheckpointManager, candidates: Sequence[Any],
+                  ok: Callable[[Any], bool], tree: Callable[[Any], Any]) -> None:
+        """After a second Ctrl-C: save ``tree`` of the newest live, accepted state of
+        ``candidates`` (``last_alive``) unless that iteration is saved already, and wait; or
+        say that nothing newer was saved (the interrupt came inside an update, whose input
+        was donated)."""
+        last = last_alive(candidates, ok)
+        if last is None:
+            self.log(f"interrupted inside an update: nothing newer than checkpoint "
+                     f"{mgr.latest_step()} saved; continue with --resume")
+            return
+        iteration = int(last.iteration)
         if mgr.latest_step() != iteration:
-            mgr.save(iteration, args=ocp.args.StandardSave(tree), force=True)
+            mgr.save(iteration, args=ocp.args.StandardSave(tree(last)), force=True)
         mgr.wait_until_finished()
         self.log(f"interrupted: checkpoint {iteration} saved; continue with --resume")
-
-    def nothing_saved(self, mgr: ocp.CheckpointManager) -> None:
-        """Say so when a second Ctrl-C came inside an update (its input was donated)."""
-        self.log(f"interrupted inside an update: nothing newer than checkpoint "
-                 f"{mgr.latest_step()} saved; continue with --resume")
 
     def out_of_time(self) -> bool:
         """The call's wall-clock budget is spent."""

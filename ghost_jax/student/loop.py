@@ -40,10 +40,9 @@ from ghost_jax.runs import (
     check_positive,
     compile_in_background,
     expect_kind,
-    last_alive,
     params_finite,
     restore_newest,
-    resume_note,
+    resume_config,
 )
 from ghost_jax.student.dagger import (
     Dagger,
@@ -274,10 +273,7 @@ def train_student(
     if resume and config_path.exists():
         saved = dataclasses.replace(config_from_dict(expect_kind(run_dir, KIND)),
                                     total_steps=cfg.total_steps, max_minutes=cfg.max_minutes)
-        note = resume_note(config_to_dict(saved), config_to_dict(cfg))
-        if note:
-            log(note)
-        cfg = saved
+        cfg = resume_config(saved, cfg, config_to_dict, log)
     check_config(cfg)
     teacher_cfg = _teacher_config(cfg)
     env, latents = student_env(cfg, teacher_cfg, log=log)
@@ -332,12 +328,9 @@ def train_student(
                                           ("fail", "episode/failure_rate", ".2f")))
                 if run_log.save_or_stop(mgr, u, iteration, _saved(state)):
                     break
-        except KeyboardInterrupt:
-            last = last_alive((pending, state), lambda t: bool(params_finite(t.params)))
-            if last is not None:
-                run_log.save_now(mgr, int(last.iteration), _saved(last))
-            else:
-                run_log.nothing_saved(mgr)
+        except KeyboardInterrupt:  # a second Ctrl-C, or one outside the loop's deferral
+            run_log.save_last(mgr, (pending, state), lambda t: bool(params_finite(t.params)),
+                              _saved)
             raise
         mgr.wait_until_finished()
     if run_log.interrupted:  # Ctrl-C: saved after the update it came in; stop like one

@@ -40,9 +40,8 @@ from ghost_jax.runs import (
     check_out_dir,
     check_positive,
     compile_in_background,
-    last_alive,
     restore_newest,
-    resume_note,
+    resume_config,
     write_eval,
 )
 from ghost_jax.runs import params_finite as tree_finite
@@ -175,10 +174,7 @@ def train(cfg: RunConfig, run_dir: Path, resume: bool = False, log: Log = print)
         saved = dataclasses.replace(run_config_from_dict(json.loads(config_path.read_text())),
                                     total_steps=cfg.total_steps, max_minutes=cfg.max_minutes,
                                     eval_every=cfg.eval_every, devices=cfg.devices)
-        note = resume_note(run_config_to_dict(saved), run_config_to_dict(cfg))
-        if note:
-            log(note)
-        cfg = saved
+        cfg = resume_config(saved, cfg, run_config_to_dict, log)
     check_run_config(cfg)
     env = build_env(cfg)
     teacher = make_train(cfg.teacher, env)
@@ -246,12 +242,9 @@ def train(cfg: RunConfig, run_dir: Path, resume: bool = False, log: Log = print)
                                    extra=eval_row(result) if evaluator is not None else None)
                 if run_log.save_or_stop(mgr, u, iteration, checkpoint_tree(state), stop):
                     break
-        except KeyboardInterrupt:
-            last = last_alive((pending, state), lambda t: bool(params_finite(t)))
-            if last is not None:
-                run_log.save_now(mgr, int(last.iteration), checkpoint_tree(last))
-            else:
-                run_log.nothing_saved(mgr)
+        except KeyboardInterrupt:  # a second Ctrl-C, or one outside the loop's deferral
+            run_log.save_last(mgr, (pending, state), lambda t: bool(params_finite(t)),
+                              checkpoint_tree)
             raise
         mgr.wait_until_finished()
     if run_log.interrupted:  # Ctrl-C: saved after the update it came in; stop like one
