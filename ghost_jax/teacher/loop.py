@@ -44,7 +44,6 @@ from ghost_jax.runs import (
     resume_config,
     write_eval,
 )
-from ghost_jax.runs import params_finite as tree_finite
 from ghost_jax.teacher.train import (
     Teacher,
     TeacherConfig,
@@ -128,7 +127,7 @@ def restore_latest(ckpt_dir: Path, template: TrainState, log: Log = print,
     """The newest usable checkpoint in ``ckpt_dir`` (readable, finite parameters) merged into
     ``template`` (None if there is none; ``runs.restore_newest``)."""
     restored = restore_newest(ckpt_dir, checkpoint_tree(template),
-                              valid=lambda t: bool(tree_finite(t["ppo"].params)),
+                              valid=lambda t: bool(params_finite(template.replace(**t))),
                               log=log, set_aside=set_aside)
     return None if restored is None else template.replace(**restored)
 
