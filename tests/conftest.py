@@ -24,6 +24,31 @@ jax.config.update("jax_compilation_cache_dir", str(REPO_ROOT / ".pytest_cache" /
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
 
 
+@pytest.fixture(scope="session")
+def short_clip_files(tmp_path_factory) -> tuple[str, ...]:
+    """Two built-in clips cut to 20 and 30 frames, written as motion files (``--motions``).
+
+    The teacher and student loop tests train and evaluate on these: the evaluation plays each
+    clip to its end, so short clips keep it short, and one motion set lets the two tests share
+    compiled programs through the persistent cache.
+    """
+    import dataclasses
+
+    from ghost_jax.motion.builtin import builtin_clips
+    from ghost_jax.motion.formats import save_canonical
+    from ghost_jax.robots import load_robot
+
+    root = tmp_path_factory.mktemp("short_clips")
+    spec = load_robot("g1")
+    files = []
+    for clip, frames in zip(builtin_clips(spec)[:2], (20, 30), strict=True):
+        short = dataclasses.replace(clip, root_pos=clip.root_pos[:frames],
+                                    root_quat=clip.root_quat[:frames],
+                                    joint_pos=clip.joint_pos[:frames])
+        files.append(str(save_canonical(short, root / f"{clip.name}.npz", spec)))
+    return tuple(files)
+
+
 def _require(path: Path, what: str) -> Path:
     if not path.exists():
         pytest.skip(f"{what} not found at {path}: it lives in ../shared, absent on a fresh clone")

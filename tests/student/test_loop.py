@@ -1,7 +1,8 @@
 """Student loop end to end on the CPU: teacher run + latent run -> student, resume, evaluation.
 
-Two short clips (written as motion files, so ``--motions`` is exercised) keep the evaluation
-rollouts short; every network is 32 wide, the student reads 3 proprio frames (the teacher 1).
+Two short clips (conftest's ``short_clip_files``, so ``--motions`` is exercised) keep the
+evaluation rollouts short; every network is 32 wide, the student reads 3 proprio frames (the
+teacher 1).
 The runs are shared by the module.
 
 The interrupted and the resumed student run are ``ghost-jax train student`` processes, as a
@@ -29,10 +30,7 @@ from ghost_jax.cli.main import main
 from ghost_jax.conditioning import MotionAETrainConfig
 from ghost_jax.conditioning.latent_run import LatentRunConfig, train_latent
 from ghost_jax.envs.config import TrackingConfig
-from ghost_jax.motion.builtin import builtin_clips
-from ghost_jax.motion.formats import save_canonical
 from ghost_jax.nets.actor_critic import NetworkConfig
-from ghost_jax.robots import load_robot
 from ghost_jax.student import loop
 from ghost_jax.student.dagger import StudentConfig
 from ghost_jax.teacher import loop as teacher_loop
@@ -51,9 +49,10 @@ def _untrained_teacher_run(motions: list[str], run_dir) -> None:
     ``train`` runs at least one PPO update, whose compile alone takes a minute on a 2-core CPU;
     the student only needs a teacher that ``load_run`` can restore.
     """
+    # tests/teacher/test_loop.py's teacher, so that its compiled init is shared.
     teacher = TeacherConfig(
-        num_envs=2, rollout_steps=2, num_epochs=1, num_minibatches=2, iterations_per_update=1,
-        num_bins=2, network=NetworkConfig(kind="mlp", actor_hidden=(32,), critic_hidden=(32,)))
+        num_envs=4, rollout_steps=4, num_epochs=1, num_minibatches=2, iterations_per_update=1,
+        num_bins=4, network=NetworkConfig(kind="mlp", actor_hidden=(32,), critic_hidden=(32,)))
     cfg = teacher_loop.RunConfig(teacher=teacher, env=TrackingConfig(future_steps=(1,)),
                                  motions=tuple(motions))
     env = teacher_loop.build_env(cfg)
@@ -68,16 +67,10 @@ def _untrained_teacher_run(motions: list[str], run_dir) -> None:
 
 
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory):
+def runs(tmp_path_factory, short_clip_files):
     """(root, motion files): a teacher run and a latent run on two short clips."""
     root = tmp_path_factory.mktemp("student_loop")
-    spec = load_robot("g1")
-    files = []
-    for clip, frames in zip(builtin_clips(spec)[:2], (20, 30), strict=True):
-        short = dataclasses.replace(clip, root_pos=clip.root_pos[:frames],
-                                    root_quat=clip.root_quat[:frames],
-                                    joint_pos=clip.joint_pos[:frames])
-        files.append(str(save_canonical(short, root / f"{clip.name}.npz", spec)))
+    files = list(short_clip_files)
     _untrained_teacher_run(files, root / "teacher")
     train_latent(LatentRunConfig(latent_dim=8, window=4, hidden=(32,), motions=tuple(files),
                                  train=MotionAETrainConfig(steps=5, batch_size=16)),

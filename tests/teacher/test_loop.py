@@ -17,22 +17,28 @@ from ghost_jax.teacher import loop
 from ghost_jax.teacher.train import TeacherConfig
 
 
-def _cfg(total_steps: int, max_minutes: float | None, eval_every: int | None = None
-         ) -> loop.RunConfig:
+def _cfg(total_steps: int, max_minutes: float | None, eval_every: int | None = None,
+         motions: tuple[str, ...] = ()) -> loop.RunConfig:
+    """4 envs x 4 steps = 16 env steps per iteration; ``motions`` () is the built-in set."""
     teacher = TeacherConfig(
         num_envs=4, rollout_steps=4, num_epochs=1, num_minibatches=2,
         iterations_per_update=1, num_bins=4,
         network=NetworkConfig(kind="mlp", actor_hidden=(32,), critic_hidden=(32,)),
     )
-    return loop.RunConfig(teacher=teacher, env=TrackingConfig(future_steps=(1,)),
+    return loop.RunConfig(teacher=teacher, env=TrackingConfig(future_steps=(1,)), motions=motions,
                           total_steps=total_steps, checkpoint_every=1, max_minutes=max_minutes,
                           eval_every=eval_every)
 
 
-def test_train_interrupt_resume(tmp_path, monkeypatch):
+def test_train_interrupt_resume(tmp_path, monkeypatch, short_clip_files):
+    """On two short clips (20 and 30 frames): each evaluation plays them to their ends."""
     run = tmp_path / "run"
+
+    def cfg(total_steps, max_minutes, eval_every=None):
+        return _cfg(total_steps, max_minutes, eval_every, motions=short_clip_files)
+
     # A zero-minute budget stops after the first update, as an interrupted run would.
-    first = loop.train(_cfg(total_steps=48, max_minutes=0.0, eval_every=3), run)
+    first = loop.train(cfg(total_steps=48, max_minutes=0.0, eval_every=3), run)
     assert int(first.iteration) == 1
     assert json.loads((run / "eval.json").read_text())["iteration"] == 1  # evaluated at the stop
     saved = json.loads((run / "config.json").read_text())
@@ -41,7 +47,7 @@ def test_train_interrupt_resume(tmp_path, monkeypatch):
 
     # Training into it again without --resume would mix two runs: refused, nothing touched.
     with pytest.raises(ValueError, match="already holds a teacher run: pass --resume"):
-        loop.train(_cfg(total_steps=48, max_minutes=None), run)
+        loop.train(cfg(total_steps=48, max_minutes=None), run)
     assert json.loads((run / "config.json").read_text()) == saved
     # A row logged by an update whose checkpoint was lost (the process was killed between the
     # two): the resume drops it instead of logging iteration 2 twice.
@@ -61,14 +67,14 @@ def test_train_interrupt_resume(tmp_path, monkeypatch):
     monkeypatch.setattr(loop.RunLog, "log_update", interrupt_at_3)
     notes = []
     with pytest.raises(KeyboardInterrupt):
-        loop.train(_cfg(total_steps=64, max_minutes=None, eval_every=2), run, resume=True,
+        loop.train(cfg(total_steps=64, max_minutes=None, eval_every=2), run, resume=True,
                    log=notes.append)
     monkeypatch.undo()
     assert "interrupted: checkpoint 3 saved; continue with --resume" in notes
     assert "3" in {p.name for p in (run / "checkpoints").iterdir()}
 
     notes = []
-    resumed = loop.train(dataclasses.replace(_cfg(total_steps=64, max_minutes=None,
+    resumed = loop.train(dataclasses.replace(cfg(total_steps=64, max_minutes=None,
                                                   eval_every=2), seed=5),
                          run, resume=True, log=notes.append)
     assert "resumed from iteration 3" in notes
