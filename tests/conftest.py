@@ -28,9 +28,8 @@ jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
 def short_clip_files(tmp_path_factory) -> tuple[str, ...]:
     """Two built-in clips cut to 20 and 30 frames, written as motion files (``--motions``).
 
-    The teacher and student loop tests train and evaluate on these: the evaluation plays each
-    clip to its end, so short clips keep it short, and one motion set lets the two tests share
-    compiled programs through the persistent cache.
+    The teacher and student loop tests train and evaluate on these (``tiny_teacher_run``): the
+    evaluation plays each clip to its end, so short clips keep it short.
     """
     import dataclasses
 
@@ -47,6 +46,23 @@ def short_clip_files(tmp_path_factory) -> tuple[str, ...]:
                                     joint_pos=clip.joint_pos[:frames])
         files.append(str(save_canonical(short, root / f"{clip.name}.npz", spec)))
     return tuple(files)
+
+
+@pytest.fixture(scope="session")
+def tiny_teacher_run(short_clip_files):
+    """The teacher run config of the teacher and student loop tests, on ``short_clip_files``:
+    4 envs x 4 steps = 16 env steps per iteration, 32-wide MLPs. One config, so the two tests
+    lower the same teacher programs and the persistent cache compiles them once."""
+    from ghost_jax.envs.config import TrackingConfig
+    from ghost_jax.nets.actor_critic import NetworkConfig
+    from ghost_jax.teacher.loop import RunConfig
+    from ghost_jax.teacher.train import TeacherConfig
+
+    teacher = TeacherConfig(
+        num_envs=4, rollout_steps=4, num_epochs=1, num_minibatches=2, iterations_per_update=1,
+        num_bins=4, network=NetworkConfig(kind="mlp", actor_hidden=(32,), critic_hidden=(32,)))
+    return RunConfig(teacher=teacher, env=TrackingConfig(future_steps=(1,)),
+                     motions=short_clip_files)
 
 
 def _require(path: Path, what: str) -> Path:

@@ -1,8 +1,8 @@
 """Student loop end to end on the CPU: teacher run + latent run -> student, resume, evaluation.
 
 Two short clips (conftest's ``short_clip_files``, so ``--motions`` is exercised) keep the
-evaluation rollouts short; every network is 32 wide, the student reads 3 proprio frames (the
-teacher 1).
+evaluation rollouts short; the teacher is conftest's ``tiny_teacher_run`` (the teacher loop
+test's), every network is 32 wide, the student reads 3 proprio frames (the teacher 1).
 The runs are shared by the module.
 
 The interrupted and the resumed student run are ``ghost-jax train student`` processes, as a
@@ -29,12 +29,10 @@ import pytest
 from ghost_jax.cli.main import main
 from ghost_jax.conditioning import MotionAETrainConfig
 from ghost_jax.conditioning.latent_run import LatentRunConfig, train_latent
-from ghost_jax.envs.config import TrackingConfig
-from ghost_jax.nets.actor_critic import NetworkConfig
 from ghost_jax.student import loop
 from ghost_jax.student.dagger import StudentConfig
 from ghost_jax.teacher import loop as teacher_loop
-from ghost_jax.teacher.train import TeacherConfig, TeacherHyper, make_train
+from ghost_jax.teacher.train import TeacherHyper, make_train
 
 SHARED_KEYS = {"success", "e_mpjpe", "e_mpkpe"}
 
@@ -43,20 +41,14 @@ def _quiet(*_):
     pass
 
 
-def _untrained_teacher_run(motions: list[str], run_dir) -> None:
+def _untrained_teacher_run(cfg: teacher_loop.RunConfig, run_dir) -> None:
     """A teacher run directory as ``teacher.loop.train`` writes it, holding the initial state.
 
     ``train`` runs at least one PPO update, whose compile alone takes a minute on a 2-core CPU;
     the student only needs a teacher that ``load_run`` can restore.
     """
-    # tests/teacher/test_loop.py's teacher, so that its compiled init is shared.
-    teacher = TeacherConfig(
-        num_envs=4, rollout_steps=4, num_epochs=1, num_minibatches=2, iterations_per_update=1,
-        num_bins=4, network=NetworkConfig(kind="mlp", actor_hidden=(32,), critic_hidden=(32,)))
-    cfg = teacher_loop.RunConfig(teacher=teacher, env=TrackingConfig(future_steps=(1,)),
-                                 motions=tuple(motions))
     env = teacher_loop.build_env(cfg)
-    trainer = make_train(teacher, env)
+    trainer = make_train(cfg.teacher, env)
     state = jax.jit(trainer.init)(jax.random.PRNGKey(0), TeacherHyper(), env)
     run_dir.mkdir()
     cfg = dataclasses.replace(cfg, teacher=trainer.cfg)
@@ -67,15 +59,15 @@ def _untrained_teacher_run(motions: list[str], run_dir) -> None:
 
 
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory, short_clip_files):
-    """(root, motion files): a teacher run and a latent run on two short clips."""
+def runs(tmp_path_factory, tiny_teacher_run):
+    """(root, motion files): a teacher run and a latent run on conftest's two short clips."""
     root = tmp_path_factory.mktemp("student_loop")
-    files = list(short_clip_files)
-    _untrained_teacher_run(files, root / "teacher")
-    train_latent(LatentRunConfig(latent_dim=8, window=4, hidden=(32,), motions=tuple(files),
+    _untrained_teacher_run(tiny_teacher_run, root / "teacher")
+    train_latent(LatentRunConfig(latent_dim=8, window=4, hidden=(32,),
+                                 motions=tiny_teacher_run.motions,
                                  train=MotionAETrainConfig(steps=5, batch_size=16)),
                  root / "latent", log=_quiet)
-    return root, tuple(files)
+    return root, tiny_teacher_run.motions
 
 
 def _cfg(root) -> loop.StudentRunConfig:

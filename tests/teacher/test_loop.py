@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import functools
 import json
 import os
 import signal
@@ -11,31 +12,20 @@ import signal
 import numpy as np
 import pytest
 
-from ghost_jax.envs.config import TrackingConfig
-from ghost_jax.nets.actor_critic import NetworkConfig
 from ghost_jax.teacher import loop
-from ghost_jax.teacher.train import TeacherConfig
 
 
-def _cfg(total_steps: int, max_minutes: float | None, eval_every: int | None = None,
-         motions: tuple[str, ...] = ()) -> loop.RunConfig:
-    """4 envs x 4 steps = 16 env steps per iteration; ``motions`` () is the built-in set."""
-    teacher = TeacherConfig(
-        num_envs=4, rollout_steps=4, num_epochs=1, num_minibatches=2,
-        iterations_per_update=1, num_bins=4,
-        network=NetworkConfig(kind="mlp", actor_hidden=(32,), critic_hidden=(32,)),
-    )
-    return loop.RunConfig(teacher=teacher, env=TrackingConfig(future_steps=(1,)), motions=motions,
-                          total_steps=total_steps, checkpoint_every=1, max_minutes=max_minutes,
-                          eval_every=eval_every)
+def _cfg(base: loop.RunConfig, total_steps: int, max_minutes: float | None,
+         eval_every: int | None = None) -> loop.RunConfig:
+    """``base`` (conftest's ``tiny_teacher_run``) with a step and time budget."""
+    return dataclasses.replace(base, total_steps=total_steps, checkpoint_every=1,
+                               max_minutes=max_minutes, eval_every=eval_every)
 
 
-def test_train_interrupt_resume(tmp_path, monkeypatch, short_clip_files):
+def test_train_interrupt_resume(tmp_path, monkeypatch, tiny_teacher_run):
     """On two short clips (20 and 30 frames): each evaluation plays them to their ends."""
     run = tmp_path / "run"
-
-    def cfg(total_steps, max_minutes, eval_every=None):
-        return _cfg(total_steps, max_minutes, eval_every, motions=short_clip_files)
+    cfg = functools.partial(_cfg, tiny_teacher_run)
 
     # A zero-minute budget stops after the first update, as an interrupted run would.
     first = loop.train(cfg(total_steps=48, max_minutes=0.0, eval_every=3), run)
@@ -75,7 +65,7 @@ def test_train_interrupt_resume(tmp_path, monkeypatch, short_clip_files):
 
     notes = []
     resumed = loop.train(dataclasses.replace(cfg(total_steps=64, max_minutes=None,
-                                                  eval_every=2), seed=5),
+                                                 eval_every=2), seed=5),
                          run, resume=True, log=notes.append)
     assert "resumed from iteration 3" in notes
     assert any(n.startswith("note: --resume continues with the run's config.json") and
@@ -107,8 +97,8 @@ def test_train_interrupt_resume(tmp_path, monkeypatch, short_clip_files):
     assert int(restored.iteration) == 4
 
 
-def test_run_config_round_trips():
-    cfg = _cfg(100, 2.5)
+def test_run_config_round_trips(tiny_teacher_run):
+    cfg = _cfg(tiny_teacher_run, 100, 2.5)
     again = loop.run_config_from_dict(json.loads(json.dumps(loop.run_config_to_dict(cfg))))
     assert again == cfg
 
