@@ -57,7 +57,9 @@ def short_clip_files(tmp_path_factory) -> tuple[str, ...]:
 def tiny_teacher_run(short_clip_files):
     """The teacher run config of the teacher and student loop tests, on ``short_clip_files``:
     4 envs x 4 steps = 16 env steps per iteration, 32-wide MLPs. One config, so the two tests
-    lower the same teacher programs and the persistent cache compiles them once."""
+    lower the same teacher init and the persistent cache can compile it once: in one process,
+    or when xdist's workers run the two modules one after the other (side by side, each
+    compiles it)."""
     from ghost_jax.envs.config import TrackingConfig
     from ghost_jax.nets.actor_critic import NetworkConfig
     from ghost_jax.teacher.loop import RunConfig
