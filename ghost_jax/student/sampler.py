@@ -5,8 +5,10 @@ Respacing: k sampling steps over a T-step schedule use the timesteps
     k = 1:  [T−1]
     k ≥ 2:  round(linspace(T−1, 0, k))     (descending; 2 over 50 -> [49, 0])
 
-which for k ≥ 2 is iDDPM's ``space_timesteps(T, [k])``. (For k = 1 iDDPM keeps t = 0; we
-keep T−1 so that the one step starts from the noise level x_T actually has.) The model is
+which for k = 2 (the default) is iDDPM's ``space_timesteps(T, [k])``; for larger k a kept
+timestep can differ from iDDPM's by one where the spacing lands on .5 (iDDPM sums the stride
+in floats; e.g. T = 50, k = 23). (For k = 1 iDDPM keeps t = 0; we keep T−1 so that the one
+step starts from the noise level x_T actually has.) The model is
 called with the original timestep index, and each step moves from t to the next kept
 timestep t' (ᾱ_{t'} = 1 after the last one):
 
