@@ -19,7 +19,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
-from ghost_jax.runs import run_wall
+from ghost_jax.run_log import run_wall
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -126,7 +126,7 @@ def test_resume_differences():
 def test_resumed_log_drops_rows_after_the_restored_checkpoint(tmp_path):
     import csv
 
-    from ghost_jax.runs import RunLog
+    from ghost_jax.run_log import RunLog
 
     def write(rows):
         with (tmp_path / "metrics.csv").open("w", newline="") as f:

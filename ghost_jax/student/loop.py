@@ -31,11 +31,11 @@ import orbax.checkpoint as ocp
 from ghost_jax.conditioning.latent_run import check_latent_fits, load_latent_run
 from ghost_jax.conditioning.motion_ae import encode_library
 from ghost_jax.envs.tracking import TrackingEnv
+from ghost_jax.run_log import RunLog
 from ghost_jax.runs import (
     DAMAGED,
     Log,
     NonFiniteParams,
-    RunLog,
     check_out_dir,
     check_positive,
     compile_in_background,

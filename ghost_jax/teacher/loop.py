@@ -33,10 +33,10 @@ from ghost_jax.eval.mjx_eval import Evaluator, eval_row
 from ghost_jax.motion.library import DEFAULT_FPS, build_library, load_clips
 from ghost_jax.nets.actor_critic import config_from_dict, config_to_dict
 from ghost_jax.robots import load_robot
+from ghost_jax.run_log import RunLog
 from ghost_jax.runs import (
     Log,
     NonFiniteParams,
-    RunLog,
     check_out_dir,
     check_positive,
     compile_in_background,
