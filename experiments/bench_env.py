@@ -21,11 +21,8 @@ and are rewritten after every measurement, so a run cut short still leaves what 
 from __future__ import annotations
 
 import argparse
-import datetime as _dt
+import dataclasses
 import gc
-import json
-import os
-import platform
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -34,10 +31,16 @@ from pathlib import Path
 from typing import Any
 
 import jax
-import mujoco
 
 from experiments.env_timing import Job, physics_settings
-from experiments.records import git_commit, package_version
+from experiments.records import (
+    device_fields,
+    env_vars,
+    package_version,
+    provenance,
+    versions,
+    write_record,
+)
 
 DEFAULT_OUT = Path(__file__).resolve().parent / "results" / "env_throughput.json"
 
@@ -190,53 +193,44 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     return args
 
 
-def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
-    """Run the benchmark, write the JSON report, return it."""
-    args = parse_args(argv)
-    argv_list = list(sys.argv[1:] if argv is None else argv)
-    t_start = time.perf_counter()
-    device = jax.devices()[0]
+def _report(args: argparse.Namespace, argv: Sequence[str]) -> dict[str, Any]:
+    """The record before any row: provenance, device, timing method, versions."""
     report: dict[str, Any] = {
-        "device": device.device_kind,
-        "platform": device.platform,
-        "num_devices": jax.device_count(),
-        "date": _dt.date.today().isoformat(),
-        "commit": git_commit(),
-        "command": " ".join(["python -m experiments.bench_env", *argv_list]),
+        **device_fields(),
+        **provenance("experiments.bench_env", argv),
         "steps_timed": args.steps,
         "repeats": args.repeats,
         "timing": "jit(lax.scan over steps of the batched step, random uniform[-1,1] actions "
                   "drawn inside); median wall of repeats after one warm-up call; compile_s = "
                   "trace+lower+compile of that call",
-        "versions": {
-            "python": platform.python_version(),
-            "jax": jax.__version__,
-            "jaxlib": package_version("jaxlib"),
-            "mujoco": mujoco.__version__,
-            "mujoco-mjx": package_version("mujoco-mjx"),
-            "brax": package_version("brax"),
-            "playground": package_version("playground") if args.playground else None,
-        },
+        "versions": versions(("mujoco", "mujoco-mjx", "brax")),
         "rows": [],
         "complete": False,
     }
-    env_flags = {k: os.environ[k] for k in ("XLA_FLAGS", "XLA_PYTHON_CLIENT_MEM_FRACTION",
-                                             "JAX_DEFAULT_MATMUL_PRECISION") if k in os.environ}
-    if env_flags:
-        report["env_vars"] = env_flags
+    report["versions"]["playground"] = package_version("playground") if args.playground else None
+    if flags := env_vars():
+        report["env_vars"] = flags
     if args.playground:
         from experiments import playground_g1
 
         report["playground_stub_meshes_dynamics_check"] = (
             playground_g1.stub_meshes_leave_dynamics_unchanged())
+    return report
 
-    def write() -> None:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps(report, indent=2) + "\n")
 
-    def over_budget() -> bool:
-        return args.time_budget is not None and time.perf_counter() - t_start > args.time_budget
+@dataclasses.dataclass
+class _Plan:
+    """What to measure: a bench builder per variant name, the variants timed at the largest
+    size only, XLA options per variant, and the (num_envs, variant) order."""
 
+    builders: dict[str, Callable[[int], Any]]
+    main_names: list[str]
+    largest_only: list[str]
+    compiler_options: dict[str, dict[str, Any]]
+    order: list[tuple[int, str]]
+
+
+def _plan(args: argparse.Namespace) -> _Plan:
     # One TrackingEnv per variant, reused for every size: its static fields hold numpy
     # arrays, so jit's cache cannot compare two separately built envs of equal config.
     ours_cache: dict[bool, OursBench] = {}
@@ -276,15 +270,6 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         compiler_options["ours_noautotune"] = {"xla_gpu_autotune_level": 0}
         largest_only.append("ours_noautotune")
 
-    rows: dict[int, dict[str, Any]] = {}
-    for n in args.num_envs:
-        row: dict[str, Any] = {"num_envs": n}
-        names = [v for v, _ in variants if v not in largest_only or n == max(args.num_envs)]
-        for name in dict.fromkeys([*names, "playground"]):
-            for col in ("env_sps", "physics_sps", "compile_s"):
-                row[f"{name}_{col}"] = None
-        rows[n] = row
-        report["rows"].append(row)
     builders = dict(variants)
     # The head-to-head columns (ours with DR, playground) first at every size, then ours
     # without DR, so that a --time-budget cut loses the least important numbers.
@@ -293,7 +278,34 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     order = [(n, v) for n in args.num_envs for v in main_names]
     order += [(max(args.num_envs), v) for v in largest_only]
     order += [(n, "ours_nodr") for n in args.num_envs if "ours_nodr" in builders]
+    return _Plan(builders, main_names, largest_only, compiler_options, order)
+
+
+def _empty_rows(args: argparse.Namespace, plan: _Plan) -> dict[int, dict[str, Any]]:
+    """One row per size with a None column for every figure it will get (and Playground's)."""
+    rows: dict[int, dict[str, Any]] = {}
+    for n in args.num_envs:
+        row: dict[str, Any] = {"num_envs": n}
+        names = [v for v in plan.builders if v not in plan.largest_only or n == max(args.num_envs)]
+        for name in dict.fromkeys([*names, "playground"]):
+            for col in ("env_sps", "physics_sps", "compile_s"):
+                row[f"{name}_{col}"] = None
+        rows[n] = row
+    return rows
+
+
+def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
+    """Run the benchmark, write the JSON report, return it."""
+    args = parse_args(argv)
+    t_start = time.perf_counter()
+    report = _report(args, list(sys.argv[1:] if argv is None else argv))
+    plan = _plan(args)
+    rows = _empty_rows(args, plan)
+    report["rows"] = list(rows.values())
     skipped: list[str] = []
+
+    def over_budget() -> bool:
+        return args.time_budget is not None and time.perf_counter() - t_start > args.time_budget
 
     def measure(job: Job) -> None:
         """Time a compiled job. The budget gates compiles only: a compiled job always runs
@@ -313,17 +325,17 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
               f"compile {timings['compile_s']:.1f} s ({timings['compile_mode']})", flush=True)
         _free(state)
         job.bench = None
-        write()
+        write_record(args.out, report)
 
     def new_job(n: int, name: str) -> Job:
         print(f"[bench_env] lower {name} num_envs={n} ...", flush=True)
-        job = Job(name, n, builders[name](n), args.steps, args.seed,
-                  compiler_options.get(name))
+        job = Job(name, n, plan.builders[name](n), args.steps, args.seed,
+                  plan.compiler_options.get(name))
         job.lower()
         return job
 
     if args.compile_workers <= 1:
-        for n, name in order:
+        for n, name in plan.order:
             if over_budget():
                 skipped.append(f"{name}@{n}")
                 continue
@@ -334,16 +346,16 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         # Compile times of the head-to-head pair at the first size are measured alone
         # ("sequential"); every other job is compiled together in worker threads (XLA
         # compiles release the GIL), and every timed run happens with no compile in flight.
-        first = [(n, v) for n, v in order if n == args.num_envs[0] and v in main_names]
-        rest = [job for job in order if job not in first]
+        first = [(n, v) for n, v in plan.order if n == args.num_envs[0] and v in plan.main_names]
+        rest = [job for job in plan.order if job not in first]
         for n, name in first:
             job = new_job(n, name)
             job.compile("sequential")
             measure(job)
         # Then two concurrent groups, the head-to-head sizes before the extras, so that a cut
         # run keeps the table's rows.
-        groups = [[j for j in rest if j[1] not in largest_only],
-                  [j for j in rest if j[1] in largest_only]]
+        groups = [[j for j in rest if j[1] not in plan.largest_only],
+                  [j for j in rest if j[1] in plan.largest_only]]
         report["concurrent_compile_wall_s"] = []
         for group in filter(None, groups):
             if over_budget():
@@ -360,7 +372,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     report["skipped_over_time_budget"] = skipped
     report["complete"] = not skipped
     report["total_wall_s"] = time.perf_counter() - t_start
-    write()
+    write_record(args.out, report)
     print(f"[bench_env] wrote {args.out}", flush=True)
     return report
 

@@ -43,12 +43,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import datetime as _dt
-import gc
-import json
-import os
-import platform
-import statistics
 import sys
 import time
 from collections.abc import Sequence
@@ -56,30 +50,23 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
-import jax
-import numpy as np
-
 from experiments.brax_ppo import (
     brax_network_kwargs,
     brax_ppo_kwargs,
     ensure_brax_jax_compat,
     time_brax,
 )
-from experiments.records import git_commit, package_version
+from experiments.ours_ppo import (
+    HIDDEN,
+    OursJob,
+    free_compiled,
+    ours_teacher_config,
+    time_ours,
+)
+from experiments.records import device_fields, env_vars, provenance, versions, write_record
 
 DEFAULT_OUT = Path(__file__).resolve().parent / "results" / "ppo_throughput.json"
 NETWORKS = ("mlp", "moe", "dmoe")
-HIDDEN = (512, 256, 128)
-
-
-# --------------------------------------------------------------------------- helpers
-
-
-def _free() -> None:
-    """Drop compiled programs and unreferenced buffers between rows (no explicit delete: an
-    output buffer may be shared with the env, which every row reuses)."""
-    jax.clear_caches()
-    gc.collect()
 
 
 # --------------------------------------------------------------------------- env
@@ -105,112 +92,6 @@ def env_settings(env: Any) -> dict[str, Any]:
         "actor_obs": int(env.actor_spec.size),
         "critic_obs": int(env.critic_spec.size),
     }
-
-
-# --------------------------------------------------------------------------- ours
-def ours_teacher_config(env: Any, network: str, num_envs: int, iterations: int) -> Any:
-    """Our ``TeacherConfig`` (defaults: 24 steps, 5 epochs × 4 minibatches) for one row."""
-    from ghost_jax.nets.actor_critic import NetworkConfig
-    from ghost_jax.teacher.train import TeacherConfig, dmoe_groups
-
-    extra = {"condition_groups": dmoe_groups(env)} if network == "dmoe" else {}
-    net = NetworkConfig(kind=network, actor_hidden=HIDDEN, critic_hidden=HIDDEN,
-                        activation="elu", **extra)
-    return TeacherConfig(num_envs=num_envs, iterations_per_update=iterations, network=net)
-
-
-class OursJob:
-    """One row of ours: lowered (main thread), compiled (may be a worker thread), timed.
-
-    ``teacher.init`` and ``jit(teacher.update, donate_argnums=0)`` (k iterations per call)
-    are AOT-lowered against the init's output shapes, so every stage but the timed runs can
-    happen before any device work.
-    """
-
-    def __init__(self, env: Any, network: str, num_envs: int, iterations: int,
-                 seed: int) -> None:
-        from ghost_jax.teacher.train import TeacherHyper, make_train
-
-        self.env, self.network, self.num_envs, self.iterations = env, network, num_envs, iterations
-        self.cfg = ours_teacher_config(env, network, num_envs, iterations)
-        self.teacher = make_train(self.cfg, env)
-        self.hyper = TeacherHyper()
-        self.key = jax.random.PRNGKey(seed)
-        self.t: dict[str, Any] = {}
-
-    @property
-    def name(self) -> str:
-        return f"ours-{self.network}@{self.num_envs}"
-
-    def lower(self) -> None:
-        """Trace and lower init and update (Python, holds the GIL: main thread only)."""
-        t0 = time.perf_counter()
-        self._init_lowered = jax.jit(self.teacher.init).lower(self.key, self.hyper, self.env)
-        self.t["init_lower_s"] = time.perf_counter() - t0
-        state_shape = self._init_lowered.out_info
-        t0 = time.perf_counter()
-        self._lowered = jax.jit(self.teacher.update, donate_argnums=(0,)).lower(
-            state_shape, self.hyper, self.env)
-        self.t["lower_s"] = time.perf_counter() - t0
-
-    def compile(self, mode: str) -> None:
-        """XLA-compile init and update (releases the GIL: may run in a worker thread)."""
-        t0 = time.perf_counter()
-        self._init_c = self._init_lowered.compile()
-        self.t["init_xla_compile_s"] = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        self._update_c = self._lowered.compile()
-        self.t["xla_compile_s"] = time.perf_counter() - t0
-        self.t["compile_mode"] = mode
-        del self._init_lowered, self._lowered
-
-    def run(self, repeats: int) -> dict[str, Any]:
-        """Init, the first update call, then ``repeats`` timed calls; returns the row."""
-        t0 = time.perf_counter()
-        state = jax.block_until_ready(self._init_c(self.key, self.hyper, self.env))
-        init_run_s = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        state, metrics = jax.block_until_ready(self._update_c(state, self.hyper, self.env))
-        first_run_s = time.perf_counter() - t0
-        walls = []
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            state, metrics = jax.block_until_ready(self._update_c(state, self.hyper, self.env))
-            walls.append(time.perf_counter() - t0)
-        median = statistics.median(walls)
-        t = self.t
-        first_call_s = t["lower_s"] + t["xla_compile_s"] + first_run_s
-        reward = float(np.mean(np.asarray(metrics["train/reward"])))
-        row = {
-            "impl": "ours", "network": self.network, "num_envs": self.num_envs,
-            "steps_per_s": self.iterations * self.cfg.steps_per_iteration / median,
-            "compile_s": first_call_s - median,
-            "iterations_timed": self.iterations * repeats,
-            "iterations_per_call": self.iterations,
-            "timed_calls": repeats,
-            "median_call_s": median,
-            "wall_s": walls,
-            "first_call_s": first_call_s,
-            "lower_s": t["lower_s"],
-            "xla_compile_s": t["xla_compile_s"],
-            "first_run_s": first_run_s,
-            "compile_mode": t["compile_mode"],
-            "setup_s": t["init_lower_s"] + t["init_xla_compile_s"] + init_run_s,
-            "train_reward_finite": bool(np.isfinite(reward)),
-            "network_params": int(sum(x.size for x in jax.tree.leaves(state.ppo.params))),
-        }
-        del state, metrics, self._init_c, self._update_c
-        _free()
-        return row
-
-
-def time_ours(env: Any, network: str, num_envs: int, iterations: int, repeats: int,
-              seed: int) -> dict[str, Any]:
-    """Lower, compile (alone) and time one row of ours."""
-    job = OursJob(env, network, num_envs, iterations, seed)
-    job.lower()
-    job.compile("sequential")
-    return job.run(repeats)
 
 
 # --------------------------------------------------------------------------- main
@@ -260,102 +141,70 @@ def _ratios(rows: list[dict[str, Any]]) -> tuple[dict[str, float], dict[str, dic
     return ratio_mlp, vs_mlp
 
 
-def run(argv: Sequence[str] | None = None) -> dict[str, Any]:
-    """Run the benchmark, write the JSON report, return it."""
-    args = parse_args(argv)
-    argv_list = list(sys.argv[1:] if argv is None else argv)
-    t_start = time.perf_counter()
-    device = jax.devices()[0]
-    patched = ensure_brax_jax_compat() if not args.no_brax else False
-    env = build_env()
+def _settings(args: argparse.Namespace, env: Any, brax_shim: bool) -> dict[str, Any]:
+    """The record's ``settings``: what both learners ran with and how they differ."""
     teacher_cfg = ours_teacher_config(env, "mlp", args.num_envs[0], args.iterations)
-    report: dict[str, Any] = {
-        "device": device.device_kind,
-        "platform": device.platform,
-        "num_devices": jax.device_count(),
-        "date": _dt.date.today().isoformat(),
-        "commit": git_commit(),
-        "command": " ".join(["python -m experiments.bench_ppo", *argv_list]),
-        "rows": [],
-        "ratio_mlp": {},
-        "ours_vs_ours_mlp": {},
-        "settings": {
-            "env": env_settings(env),
-            "iterations_per_call": args.iterations,
-            "timed_calls": args.repeats,
-            "env_steps_per_iteration": "num_envs * 24",
-            "timing": (
-                "steps_per_s = iterations_per_call * num_envs * 24 / median wall of the "
-                "steady-state calls. ours: jit(teacher.update, donate) with "
-                "iterations_per_update = iterations_per_call, block_until_ready, calls after "
-                "the first; brax: ppo.train epochs of iterations_per_call training steps, "
-                "walls from progress_fn's training/walltime, first epoch left out, "
-                "run_evals=False. compile_s = first call wall - median steady call (both); "
-                "ours' compile_mode says whether its XLA compile ran alone or concurrently."
-            ),
-            "ours": {
-                "teacher": {k: v for k, v in dataclasses.asdict(teacher_cfg).items()
-                            if k not in ("network", "num_envs", "iterations_per_update")},
-                "network": {"actor_hidden": list(HIDDEN), "critic_hidden": list(HIDDEN),
-                            "activation": "elu", "moe_num_experts":
-                            teacher_cfg.network.num_experts,
-                            "dmoe_condition_groups": "ghost_jax.teacher.train.dmoe_groups"},
-            },
-            "brax": {
-                "ppo_train": {k: v for k, v in brax_ppo_kwargs(
-                    args.num_envs[0], args.iterations, args.repeats + 1, args.seed,
-                    args.num_eval_envs, int(env.cfg.episode_steps)).items()
-                              if k not in ("num_envs", "batch_size", "num_timesteps")},
-                "batch_size": "num_envs / 4",
-                "num_timesteps": "(timed_calls + 1) * iterations_per_call * num_envs * 24",
-                "make_ppo_networks": brax_network_kwargs(HIDDEN),
-                "env_wrapping": (
-                    "wrap_env=False: experiments/brax_adapter.py make_brax_env = brax "
-                    "VmapWrapper(BraxTrackingEnv); our env auto-resets inside step, so brax's "
-                    "EpisodeWrapper/AutoResetWrapper are not used (the auto-reset wrapper "
-                    "would overwrite our fresh start states with a cached first state)"),
-                "fixed_env_params": "default_params(num_clips, num_bins=20) (uniform starts)",
-                "jax_device_put_replicated_shim": patched,
-            },
-            "differences": [
-                "ours updates the adaptive start sampler and the env params every iteration; "
-                "brax trains on fixed default env params",
-                "ours computes values and GAE once per iteration on the rollout and shuffles "
-                "single transitions into minibatches; brax recomputes values and GAE inside "
-                "every minibatch loss over whole 24-step trajectories (N/4 per minibatch)",
-                "ours bootstraps time-outs with V(final_critic_obs) (one more critic pass per "
-                "step in the rollout); brax's bootstrap_on_timeout adds gamma*V(s_t) at "
-                "time-outs",
-                "ours passes env and params as jit arguments; brax closes over the env (its "
-                "arrays become constants of the compiled epoch) and runs under pmap over one "
-                "device",
-                "brax keeps next_observation of every step in its rollout batch",
-            ],
+    brax_kwargs = brax_ppo_kwargs(args.num_envs[0], args.iterations, args.repeats + 1, args.seed,
+                                  args.num_eval_envs, int(env.cfg.episode_steps))
+    return {
+        "env": env_settings(env),
+        "iterations_per_call": args.iterations,
+        "timed_calls": args.repeats,
+        "env_steps_per_iteration": "num_envs * 24",
+        "timing": (
+            "steps_per_s = iterations_per_call * num_envs * 24 / median wall of the "
+            "steady-state calls. ours: jit(teacher.update, donate) with "
+            "iterations_per_update = iterations_per_call, block_until_ready, calls after "
+            "the first; brax: ppo.train epochs of iterations_per_call training steps, "
+            "walls from progress_fn's training/walltime, first epoch left out, "
+            "run_evals=False. compile_s = first call wall - median steady call (both); "
+            "ours' compile_mode says whether its XLA compile ran alone or concurrently."
+        ),
+        "ours": {
+            "teacher": {k: v for k, v in dataclasses.asdict(teacher_cfg).items()
+                        if k not in ("network", "num_envs", "iterations_per_update")},
+            "network": {"actor_hidden": list(HIDDEN), "critic_hidden": list(HIDDEN),
+                        "activation": "elu", "moe_num_experts": teacher_cfg.network.num_experts,
+                        "dmoe_condition_groups": "ghost_jax.teacher.train.dmoe_groups"},
         },
-        "versions": {
-            "python": platform.python_version(),
-            "jax": jax.__version__,
-            "jaxlib": package_version("jaxlib"),
-            "mujoco": package_version("mujoco"),
-            "mujoco-mjx": package_version("mujoco-mjx"),
-            "brax": package_version("brax"),
-            "flax": package_version("flax"),
-            "optax": package_version("optax"),
+        "brax": {
+            "ppo_train": {k: v for k, v in brax_kwargs.items()
+                          if k not in ("num_envs", "batch_size", "num_timesteps")},
+            "batch_size": "num_envs / 4",
+            "num_timesteps": "(timed_calls + 1) * iterations_per_call * num_envs * 24",
+            "make_ppo_networks": brax_network_kwargs(HIDDEN),
+            "env_wrapping": (
+                "wrap_env=False: experiments/brax_adapter.py make_brax_env = brax "
+                "VmapWrapper(BraxTrackingEnv); our env auto-resets inside step, so brax's "
+                "EpisodeWrapper/AutoResetWrapper are not used (the auto-reset wrapper "
+                "would overwrite our fresh start states with a cached first state)"),
+            "fixed_env_params": "default_params(num_clips, num_bins=20) (uniform starts)",
+            "jax_device_put_replicated_shim": brax_shim,
         },
-        "complete": False,
+        "differences": [
+            "ours updates the adaptive start sampler and the env params every iteration; "
+            "brax trains on fixed default env params",
+            "ours computes values and GAE once per iteration on the rollout and shuffles "
+            "single transitions into minibatches; brax recomputes values and GAE inside "
+            "every minibatch loss over whole 24-step trajectories (N/4 per minibatch)",
+            "ours bootstraps time-outs with V(final_critic_obs) (one more critic pass per "
+            "step in the rollout); brax's bootstrap_on_timeout adds gamma*V(s_t) at "
+            "time-outs",
+            "ours passes env and params as jit arguments; brax closes over the env (its "
+            "arrays become constants of the compiled epoch) and runs under pmap over one "
+            "device",
+            "brax keeps next_observation of every step in its rollout batch",
+        ],
     }
-    env_flags = {k: os.environ[k] for k in ("XLA_FLAGS", "XLA_PYTHON_CLIENT_MEM_FRACTION",
-                                             "JAX_DEFAULT_MATMUL_PRECISION") if k in os.environ}
-    if env_flags:
-        report["env_vars"] = env_flags
 
-    def write() -> None:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps(report, indent=2) + "\n")
 
-    # Size by size in the given order; at each size the head-to-head (ours MLP, brax MLP)
-    # first, then ΔMoE, then MoE, so a --time-budget cut loses the least important rows.
-    jobs: list[tuple[str, str, int]] = []
+RowJob = tuple[str, str, int]  # (impl "ours" | "brax", network, num_envs)
+
+
+def _jobs(args: argparse.Namespace) -> list[RowJob]:
+    """Size by size in the given order; at each size the head-to-head (ours MLP, brax MLP)
+    first, then ΔMoE, then MoE, so a --time-budget cut loses the least important rows."""
+    jobs: list[RowJob] = []
     for n in args.num_envs:
         if not args.no_ours and "mlp" in args.networks:
             jobs.append(("ours", "mlp", n))
@@ -363,72 +212,110 @@ def run(argv: Sequence[str] | None = None) -> dict[str, Any]:
             jobs.append(("brax", "mlp", n))
         jobs.extend(("ours", net, n) for net in ("dmoe", "moe")
                     if not args.no_ours and net in args.networks)
-    skipped: list[str] = []
+    return jobs
 
-    def over_budget() -> bool:
-        return args.time_budget is not None and time.perf_counter() - t_start > args.time_budget
 
-    def record(row: dict[str, Any]) -> None:
-        report["rows"].append(row)
-        report["ratio_mlp"], report["ours_vs_ours_mlp"] = _ratios(report["rows"])
+class _Rows:
+    """Measures rows into ``report`` (rewritten after each) within the time budget."""
+
+    def __init__(self, args: argparse.Namespace, env: Any, report: dict[str, Any],
+                 t_start: float) -> None:
+        self.args, self.env, self.report, self.t_start = args, env, report, t_start
+        self.skipped: list[str] = []
+
+    def over_budget(self) -> bool:
+        budget = self.args.time_budget
+        return budget is not None and time.perf_counter() - self.t_start > budget
+
+    def record(self, row: dict[str, Any]) -> None:
+        self.report["rows"].append(row)
+        self.report["ratio_mlp"], self.report["ours_vs_ours_mlp"] = _ratios(self.report["rows"])
         print(f"[bench_ppo]   {row['impl']} {row['network']} num_envs={row['num_envs']}: "
               f"{row['steps_per_s']:,.0f} env steps/s, compile {row['compile_s']:.1f} s, "
               f"setup {row['setup_s']:.1f} s", flush=True)
-        write()
+        write_record(self.args.out, self.report)
 
-    def run_alone(job: tuple[str, str, int]) -> None:
+    def run_alone(self, job: RowJob) -> None:
+        """Compile and time one row with nothing else compiling (skipped past the budget)."""
         impl, net, n = job
-        if over_budget():
-            skipped.append(f"{impl}-{net}@{n}")
+        a = self.args
+        if self.over_budget():
+            self.skipped.append(f"{impl}-{net}@{n}")
             return
         print(f"[bench_ppo] {impl} {net} num_envs={n} ...", flush=True)
         if impl == "ours":
-            record(time_ours(env, net, n, args.iterations, args.repeats, args.seed))
+            self.record(time_ours(self.env, net, n, a.iterations, a.repeats, a.seed))
         else:
-            record(time_brax(env, n, args.iterations, args.repeats, args.seed,
-                             args.num_eval_envs, HIDDEN))
-            _free()
+            self.record(time_brax(self.env, n, a.iterations, a.repeats, a.seed,
+                                  a.num_eval_envs, HIDDEN))
+            free_compiled()
 
-    if args.compile_workers <= 1:
-        for job in jobs:
-            run_alone(job)
-    else:
-        # The head-to-head pair at the first size runs alone (uncontended compile times).
-        # Every other row of ours is then lowered, XLA-compiled at once in worker threads
-        # (compiles release the GIL) and timed one by one with no compile in flight; brax's
-        # other sizes (compiled inside ppo.train) run alone last.
-        first = [j for j in jobs if j[2] == args.num_envs[0] and j[1] == "mlp"]
+    def run_concurrent(self, jobs: list[RowJob]) -> None:
+        """The head-to-head pair at the first size alone (uncontended compile times); every
+        other row of ours lowered, XLA-compiled at once in worker threads (compiles release
+        the GIL) and timed one by one with no compile in flight; brax's other sizes (compiled
+        inside ppo.train) alone last."""
+        a = self.args
+        first = [j for j in jobs if j[2] == a.num_envs[0] and j[1] == "mlp"]
         # MoE rows run last: their init hangs on the CPU backend (README), so a hang elsewhere
         # would cost the fewest rows.
         rest_ours = sorted((j for j in jobs if j not in first and j[0] == "ours"),
                            key=lambda j: j[1] == "moe")
         rest_brax = [j for j in jobs if j not in first and j[0] == "brax"]
         for job in first:
-            run_alone(job)
-        if rest_ours and not over_budget():
+            self.run_alone(job)
+        if rest_ours and not self.over_budget():
             ojobs = []
             for _, net, n in rest_ours:
                 print(f"[bench_ppo] lower ours {net} num_envs={n} ...", flush=True)
-                oj = OursJob(env, net, n, args.iterations, args.seed)
+                oj = OursJob(self.env, net, n, a.iterations, a.seed)
                 oj.lower()
                 ojobs.append(oj)
-            mode = f"concurrent ({args.compile_workers} threads, {len(ojobs)} jobs)"
+            mode = f"concurrent ({a.compile_workers} threads, {len(ojobs)} jobs)"
             print(f"[bench_ppo] compile {len(ojobs)} rows, {mode} ...", flush=True)
             t0 = time.perf_counter()
-            with ThreadPoolExecutor(args.compile_workers) as pool:
+            with ThreadPoolExecutor(a.compile_workers) as pool:
                 list(pool.map(lambda j: j.compile(mode), ojobs))
-            report["concurrent_compile_wall_s"] = time.perf_counter() - t0
+            self.report["concurrent_compile_wall_s"] = time.perf_counter() - t0
             for oj in ojobs:  # already compiled: the runs are short, no budget check
                 print(f"[bench_ppo] run {oj.name} ...", flush=True)
-                record(oj.run(args.repeats))
+                self.record(oj.run(a.repeats))
         else:
-            skipped.extend(f"{i}-{net}@{n}" for i, net, n in rest_ours)
+            self.skipped.extend(f"{i}-{net}@{n}" for i, net, n in rest_ours)
         for job in rest_brax:
-            run_alone(job)
-    report["skipped_over_time_budget"] = skipped
-    report["complete"] = not skipped
+            self.run_alone(job)
+
+
+def run(argv: Sequence[str] | None = None) -> dict[str, Any]:
+    """Run the benchmark, write the JSON report, return it."""
+    args = parse_args(argv)
+    argv_list = list(sys.argv[1:] if argv is None else argv)
+    t_start = time.perf_counter()
+    brax_shim = ensure_brax_jax_compat() if not args.no_brax else False
+    env = build_env()
+    report: dict[str, Any] = {
+        **device_fields(),
+        **provenance("experiments.bench_ppo", argv_list),
+        "rows": [],
+        "ratio_mlp": {},
+        "ours_vs_ours_mlp": {},
+        "settings": _settings(args, env, brax_shim),
+        "versions": versions(("mujoco", "mujoco-mjx", "brax", "flax", "optax")),
+        "complete": False,
+    }
+    if flags := env_vars():
+        report["env_vars"] = flags
+    rows = _Rows(args, env, report, t_start)
+    jobs = _jobs(args)
+    if args.compile_workers <= 1:
+        for job in jobs:
+            rows.run_alone(job)
+    else:
+        rows.run_concurrent(jobs)
+    report["skipped_over_time_budget"] = rows.skipped
+    report["complete"] = not rows.skipped
     report["total_wall_s"] = time.perf_counter() - t_start
-    write()
+    write_record(args.out, report)
     print(f"[bench_ppo] ratio ours/brax (MLP): {report['ratio_mlp']}", flush=True)
     print(f"[bench_ppo] wrote {args.out}", flush=True)
     return report

@@ -30,8 +30,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import datetime as _dt
-import json
 import os
 import platform
 import sys
@@ -44,7 +42,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from experiments.records import git_commit, package_version
+from experiments.records import env_vars, provenance, versions, write_record
 
 DEFAULT_OUT = Path(__file__).resolve().parent / "results" / "student_latency.json"
 ENV_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "XLA_FLAGS",
@@ -248,9 +246,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         "cpu_count": os.cpu_count(),
         "cpu_simd": cpu_simd(),
         "accelerator": accel.device_kind if accel is not None else None,
-        "date": _dt.date.today().isoformat(),
-        "commit": git_commit(),
-        "command": " ".join(["python -m experiments.bench_student", *argv_list]),
+        **provenance("experiments.bench_student", argv_list),
         "student": {"width": setup.cfg.width, "depth": setup.cfg.depth,
                     "diffusion_steps": setup.cfg.diffusion_steps,
                     "mlp_hidden": list(setup.cfg.mlp_hidden),
@@ -260,17 +256,11 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
                   "NumPy (noise drawn inside) or jit(make_dagger(...).act) with host arrays in "
                   "and a NumPy action out; batch N: jitted act on device-resident inputs, "
                   "block_until_ready",
-        "versions": {"python": platform.python_version(), "numpy": np.__version__,
-                     "jax": jax.__version__, "jaxlib": package_version("jaxlib"),
-                     "flax": package_version("flax")},
-        "env_vars": {k: os.environ[k] for k in ENV_VARS if k in os.environ},
+        "versions": versions(("numpy", "flax")),
+        "env_vars": env_vars(ENV_VARS),
         "loadavg_start": list(os.getloadavg()),
         "rows": [],
     }
-
-    def write() -> None:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps(report, indent=2) + "\n")
 
     students = [("diffusion", k) for k in args.ddim_steps]
     students += [] if args.no_mlp else [("mlp", None)]
@@ -280,10 +270,10 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
             variables[kind] = student_variables(setup, kind, args.seed)
         report["rows"].extend(bench_student(setup, kind, k, variables[kind], args,
                                             batch_device))
-        write()
+        write_record(args.out, report)
     report["loadavg_end"] = list(os.getloadavg())
     report["total_wall_s"] = time.perf_counter() - t_start
-    write()
+    write_record(args.out, report)
     print(f"[bench_student] wrote {args.out}", flush=True)
     return report
 
