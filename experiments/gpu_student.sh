@@ -77,7 +77,7 @@ def sim(who, mjx_eval):
     return {"mjx": pick(mjx_eval["overall"]) if mjx_eval else None,
             "mujoco": pick(mj["overall"]) if mj else None}
 import jax
-from ghost_jax.runs import run_wall
+from ghost_jax.run_log import run_wall
 rec = {"device": jax.devices()[0].device_kind, "date": datetime.date.today().isoformat(),
        "commit": os.environ.get("GHOST_JAX_COMMIT", "unknown"),
        "command": (f"MINUTES={os.environ.get('MINUTES', '3')} "

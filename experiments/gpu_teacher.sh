@@ -55,7 +55,7 @@ python3 - "$RUN" "$OUT" "$NAME" "$S2S" "${cmd[*]}" <<'PY'
 import csv, datetime, json, os, sys
 run, out, name, s2s_name, command = sys.argv[1:]
 import jax
-from ghost_jax.runs import run_wall
+from ghost_jax.run_log import run_wall
 rows = list(csv.DictReader(open(f"{run}/metrics.csv")))
 def num(x):  # metrics.csv cell -> float, or None where not measured (NaN, missing column)
     try:
