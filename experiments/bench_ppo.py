@@ -6,7 +6,8 @@ Both learners train on our G1 tracking env (``ghost_jax.envs.tracking``, default
 MLPs 512-256-128, ELU) and the same PPO iteration: N envs × 24 steps of rollout, then 5 epochs
 × 4 minibatches of SGD. Brax sees the env through ``experiments/brax_adapter.py``
 (``wrap_env=False``: our env batches via brax's ``VmapWrapper`` and auto-resets itself).
-The brax side (arguments, networks, timing) is ``experiments/brax_ppo.py``.
+The brax side (arguments, networks, timing) is ``experiments/brax_ppo.py``, ours
+``experiments/ours_ppo.py``.
 
 Per (learner, network, N) the benchmark reports
 
