@@ -37,7 +37,8 @@ from brax.envs.base import Env, State
 from brax.envs.wrappers.training import VmapWrapper
 
 from ghost_jax.envs.config import TrackingParams
-from ghost_jax.envs.tracking import EnvState, TrackingEnv
+from ghost_jax.envs.state import EnvState
+from ghost_jax.envs.tracking import TrackingEnv
 
 POLICY_OBS_KEY = "state"
 VALUE_OBS_KEY = "privileged_state"

@@ -45,50 +45,10 @@ from ghost_jax.envs.rewards import (
     tracking_errors,
     tracking_reward_terms,
 )
+from ghost_jax.envs.state import EnvState, Observation, TrackingInfo
 from ghost_jax.eval.metrics import STEP_METRICS, step_metrics
 from ghost_jax.motion.library import CLIP_END_TOL, MotionLibrary, bin_edges, frame_at
 from ghost_jax.robots.spec import RobotSpec
-
-
-@struct.dataclass
-class Observation:
-    actor: jax.Array  # (A,) see TrackingEnv.actor_spec
-    critic: jax.Array  # (C,) see TrackingEnv.critic_spec
-
-
-@struct.dataclass
-class TrackingInfo:
-    """Per-env task state. time: reference time of the current state, s."""
-
-    key: jax.Array
-    clip: jax.Array  # () int32
-    time: jax.Array  # () float32
-    start_time: jax.Array  # () float32, reference time at reset, s
-    step: jax.Array  # () int32, control steps since reset
-    last_action: jax.Array  # (J,)
-    history: jax.Array  # (H_buf, P) proprio frames, newest first (cfg.buffer_frames)
-    domain: DomainSample
-    next_push: jax.Array  # () s until the next push
-
-
-@struct.dataclass
-class EnvState:
-    """One env after a step. ``done = termination | truncation`` (booleans as float32 0/1)."""
-
-    data: mjx.Data
-    obs: Observation
-    reward: jax.Array
-    termination: jax.Array
-    truncation: jax.Array
-    done: jax.Array
-    final_critic_obs: jax.Array  # (C,) before auto-reset; equals obs.critic unless done
-    info: TrackingInfo
-    metrics: dict[str, jax.Array]
-    episode_return: jax.Array  # running sum of the current episode
-    episode_length: jax.Array
-    step_clip: jax.Array  # () int32 clip of the step just taken (before any auto-reset)
-    step_time: jax.Array  # () reference time of the step just taken, s
-    constraints: jax.Array  # (3,) CaT constraints of the step, > 0 = violated (CONSTRAINT_NAMES)
 
 
 @struct.dataclass

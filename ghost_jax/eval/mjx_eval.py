@@ -21,7 +21,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from ghost_jax.envs.config import default_params, eval_params
-from ghost_jax.envs.tracking import EnvState, TrackingEnv
+from ghost_jax.envs.state import EnvState
+from ghost_jax.envs.tracking import TrackingEnv
 from ghost_jax.eval.metrics import STEP_METRICS, episode_success
 from ghost_jax.motion.library import MotionLibrary
 

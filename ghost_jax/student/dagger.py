@@ -41,7 +41,8 @@ import optax
 from brax.training.acme import running_statistics
 from flax import struct
 
-from ghost_jax.envs.tracking import EnvState, TrackingEnv
+from ghost_jax.envs.state import EnvState
+from ghost_jax.envs.tracking import TrackingEnv
 from ghost_jax.student.denoiser import DiffusionStudent
 from ghost_jax.student.losses import diffusion_loss, mlp_student_loss
 from ghost_jax.student.mlp_student import MLPStudent

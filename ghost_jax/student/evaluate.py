@@ -19,7 +19,8 @@ from collections.abc import Sequence
 import jax
 import jax.numpy as jnp
 
-from ghost_jax.envs.tracking import EnvState, TrackingEnv
+from ghost_jax.envs.state import EnvState
+from ghost_jax.envs.tracking import TrackingEnv
 from ghost_jax.eval.mjx_eval import (
     StatePolicy,
     eval_steps,

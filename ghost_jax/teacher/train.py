@@ -24,7 +24,8 @@ from flax import struct
 
 from ghost_jax import runs
 from ghost_jax.envs.config import TrackingParams, default_params
-from ghost_jax.envs.tracking import EnvState, TrackingEnv
+from ghost_jax.envs.state import EnvState
+from ghost_jax.envs.tracking import TrackingEnv
 from ghost_jax.nets.actor_critic import ActorCritic, NetworkConfig, act, make_actor_critic
 from ghost_jax.nets.moe import ConditionGroup
 from ghost_jax.rl.gae import compute_gae

@@ -14,7 +14,7 @@ from flax import struct
 
 from ghost_jax.envs.config import TrackingParams
 from ghost_jax.envs.obs_spec import ObsSpec, ObsTerm
-from ghost_jax.envs.tracking import Observation
+from ghost_jax.envs.state import Observation
 
 
 @struct.dataclass
