@@ -1,5 +1,9 @@
 """The ``ghost-jax`` console script: one tyro CLI over the project's subcommands.
 
+``ghost-jax --help`` (or ``ghost-jax GROUP --help``) lists every command with its purpose, the
+grouped ones (``train teacher``, ``bench env``, ...) included; a missing or unknown command
+prints the same table on stderr with exit code 2.
+
 Bad input (a malformed motion file, a wrong joint count, an unsafe pickle, a bad config) ends
 with a one-line ``error: ...`` on stderr and exit code 2; nothing is written in that case.
 Training that stops on non-finite parameters, or a run none of whose checkpoints is usable,
@@ -43,8 +47,12 @@ GROUPS = {
     "student": {"eval": (student.EvalStudent, student.run_eval_student)},
 }
 # Benchmarks live in experiments/ (not in the package); their own parsers take the arguments.
-BENCHMARKS = {"env": "experiments.bench_env", "ppo": "experiments.bench_ppo",
-              "student": "experiments.bench_student"}
+BENCHMARKS = {
+    "env": ("experiments.bench_env", "Env and physics steps/s against MuJoCo Playground's G1."),
+    "ppo": ("experiments.bench_ppo", "PPO training steps/s against Brax PPO on the same env."),
+    "student": ("experiments.bench_student", "Student action latency for 1, 2, 4 DDIM steps."),
+}
+HELP_FLAGS = ("-h", "--help")
 
 USER_ERRORS = (MotionFormatError, RobotSpecError, FileNotFoundError, ValueError, KeyError)
 
@@ -52,12 +60,17 @@ USER_ERRORS = (MotionFormatError, RobotSpecError, FileNotFoundError, ValueError,
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the process exit code."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    if argv[:1] == ["bench"]:
+    if not argv or argv[0] in HELP_FLAGS:
+        return _usage(_commands(), asked=bool(argv))
+    if argv[0] not in (*SUBCOMMANDS, *GROUPS, "bench"):
+        print(f"error: unknown command '{argv[0]}'", file=sys.stderr)
+        return _usage(_commands(), asked=False)
+    if argv[0] == "bench":
         return _bench(argv[1:])
     try:
-        if argv[:1] and argv[0] in GROUPS:
+        if argv[0] in GROUPS:
             return _group(argv[0], argv[1:])
-        if argv[:1] == ["eval"] and export.wants_mujoco(argv[1:]):
+        if argv[0] == "eval" and export.wants_mujoco(argv[1:]):
             return export.run_eval_argv(argv[1:])  # sim-to-sim in CPU MuJoCo
         cmd = tyro.extras.subcommand_cli_from_dict(
             SUBCOMMANDS, args=argv, prog="ghost-jax",
@@ -84,11 +97,46 @@ def _error(err: BaseException, code: int) -> int:
     return code
 
 
+def _commands() -> list[tuple[str, str]]:
+    """(command, one-line purpose) of every command, groups and benchmarks included."""
+    def purpose(cls: type) -> str:
+        return (cls.__doc__ or "").strip().splitlines()[0]
+
+    rows = [(name, purpose(cls)) for name, cls in SUBCOMMANDS.items()]
+    rows += [(f"{group} {member}", purpose(cls))
+             for group, members in GROUPS.items() for member, (cls, _) in members.items()]
+    rows += [(f"bench {name}", what) for name, (_, what) in BENCHMARKS.items()]
+    return rows
+
+
+def _usage(rows: list[tuple[str, str]], asked: bool, prefix: str = "") -> int:
+    """Print the command table of ``rows``: on stdout with code 0 when help was ``asked``
+    for, else on stderr with code 2 (a command or its member was missing or unknown)."""
+    width = max(len(name) for name, _ in rows)
+    lines = [f"usage: ghost-jax {prefix or 'COMMAND '}[ARGS...]", "", "commands:"]
+    lines += [f"  {name:<{width}}  {what}" for name, what in rows]
+    lines += ["", "`ghost-jax COMMAND --help` lists a command's arguments."]
+    print("\n".join(lines), file=sys.stdout if asked else sys.stderr)
+    return 0 if asked else 2
+
+
+def _members(group: str, argv: list[str]) -> int | None:
+    """None when ``argv`` starts with a member of ``group``; else print the group's table
+    (help asked for: code 0; member missing or unknown: code 2) and return the code."""
+    names = BENCHMARKS if group == "bench" else GROUPS[group]
+    first = argv[0] if argv else None
+    if first in names:
+        return None
+    if first is not None and first not in HELP_FLAGS:
+        print(f"error: unknown command '{group} {first}'", file=sys.stderr)
+    rows = [row for row in _commands() if row[0].startswith(group + " ")]
+    return _usage(rows, asked=first in HELP_FLAGS, prefix=f"{group} {{{','.join(names)}}} ")
+
+
 def _group(name: str, argv: list[str]) -> int:
     members = GROUPS[name]
-    if not argv or argv[0] not in members:
-        print(f"usage: ghost-jax {name} {{{','.join(members)}}} [ARGS...]", file=sys.stderr)
-        return 2
+    if (code := _members(name, argv)) is not None:
+        return code
     cls, run = members[argv[0]]
     return run(tyro.cli(cls, args=argv[1:], prog=f"ghost-jax {name} {argv[0]}"))
 
@@ -97,11 +145,10 @@ def _bench(argv: list[str]) -> int:
     """``ghost-jax bench NAME [ARGS...]``: run ``experiments/bench_NAME.py`` with ARGS."""
     import importlib
 
-    if not argv or argv[0] not in BENCHMARKS:
-        print(f"usage: ghost-jax bench {{{','.join(BENCHMARKS)}}} [ARGS...]", file=sys.stderr)
-        return 2
+    if (code := _members("bench", argv)) is not None:
+        return code
     try:
-        module = importlib.import_module(BENCHMARKS[argv[0]])
+        module = importlib.import_module(BENCHMARKS[argv[0]][0])
     except ModuleNotFoundError as err:
         print(f"error: {err}: run from a source checkout (pip install -e .)", file=sys.stderr)
         return 2
