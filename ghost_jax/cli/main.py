@@ -42,6 +42,7 @@ SUBCOMMANDS = {"motion": Motion, "eval": train.Eval, "export": export.Export,
 # Groups whose members each have their own dataclass: NAME MEMBER [ARGS...].
 GROUPS = {
     "train": {"teacher": (train.TrainTeacher, train.run_train),
+              "sweep": (train.TrainSweep, train.run_train_sweep),
               "latent": (student.TrainLatent, student.run_train_latent),
               "student": (student.TrainStudent, student.run_train_student)},
     "student": {"eval": (student.EvalStudent, student.run_eval_student)},

@@ -37,6 +37,10 @@ class TrainTeacher:
     num_minibatches: int | None = None
     """SGD minibatches per epoch (default: 4, or 1 below 4 envs)."""
     num_bins: int = 20
+    hyper: tuple[str, ...] = ()
+    """Traced hyperparameters as KEY=VALUE (JSON values), saved in config.json, e.g.
+    ppo.lr=3e-4 ppo.entropy_coef=0.01 task.reward.body_pos_sigma=0.25
+    task.randomization.friction=[0.5,1.2] (keys: README, "Hyperparameters and sweeps")."""
     devices: int = 1
     """Data-parallel over this many local devices (envs split, parameters replicated)."""
     cat: bool = False
@@ -66,14 +70,30 @@ class Eval:
     json: bool = False
 
 
+@dataclasses.dataclass(frozen=True)
+class TrainSweep(TrainTeacher):
+    """Train a grid of traced hyperparameters x seeds as one vmapped program; each member a run.
+
+    Every member is checkpointed and evaluated once, after the last update (--checkpoint-every
+    and --eval-every do not apply; --resume, --minutes and --devices are refused).
+    """
+
+    grid: tuple[str, ...] = ()
+    """Swept settings as KEY=[V1,V2,...] (JSON lists), e.g. ppo.lr=[1e-3,3e-4]
+    task.reward.body_pos_sigma=[0.2,0.3]; members are their product x --seeds."""
+    seeds: int = 1
+    """Seeds per grid point (--seed, --seed + 1, ...)."""
+
+
 TrainCommand = Annotated[TrainTeacher, tyro.conf.subcommand("teacher")]
 
 
 def run_config(cmd: TrainTeacher) -> RunConfig:
     """The ``loop.RunConfig`` that ``cmd`` asks for (bad flag values raise ``ValueError``)."""
+    from ghost_jax import settings
     from ghost_jax.nets.actor_critic import NetworkConfig
     from ghost_jax.teacher import loop
-    from ghost_jax.teacher.train import TeacherConfig
+    from ghost_jax.teacher.train import TeacherConfig, TeacherHyper
 
     minibatches = cmd.num_minibatches
     if cmd.init_std <= 0 or cmd.num_epochs < 1 or (minibatches is not None and minibatches < 1):
@@ -90,6 +110,7 @@ def run_config(cmd: TrainTeacher) -> RunConfig:
     from ghost_jax.envs.config import TrackingConfig
 
     cfg = loop.RunConfig(teacher=teacher, env=TrackingConfig(physics_impl=cmd.physics),
+                         hyper=settings.with_overrides(TeacherHyper(), cmd.hyper),
                          motions=cmd.motions, motion_fps=cmd.fps,
                          seed=cmd.seed, total_steps=cmd.steps,
                          checkpoint_every=cmd.checkpoint_every, max_minutes=cmd.minutes,
@@ -108,6 +129,25 @@ def run_train(cmd: TrainTeacher) -> int:
 
         result = json.loads((cmd.out / "eval.json").read_text())
         print("\n".join(result_lines(result, where=f"eval.json in {cmd.out}")))
+    return 0
+
+
+def run_train_sweep(cmd: TrainSweep) -> int:
+    from ghost_jax.teacher.sweep import parse_grid, run_sweep
+
+    per_run = {"--resume": cmd.resume, "--minutes": cmd.minutes is not None,
+               "--devices": cmd.devices != 1}
+    if any(per_run.values()):
+        raise ValueError(f"{', '.join(k for k, v in per_run.items() if v)}: not for sweeps "
+                         "(resume a member's run directory with train teacher --resume)")
+    record = run_sweep(run_config(cmd), parse_grid(cmd.grid), cmd.seeds, cmd.out)
+    for m in record["members"]:
+        ev = m["eval"]
+        print(f"{m['run_dir']}  seed {m['seed']}  {json.dumps(m['overrides'])}  "
+              f"success {ev['success']:.2f}  E_mpkpe {ev['e_mpkpe']:.3f} m"
+              + (f"  diverged at update {m['diverged_at']}" if m["diverged_at"] is not None
+                 else ""))
+    print(f"sweep: {cmd.out / 'sweep.json'} (each member a teacher run directory)")
     return 0
 
 

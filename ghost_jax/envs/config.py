@@ -1,8 +1,9 @@
 """Tracking-task configuration: static ``TrackingConfig`` apart from traced ``TrackingParams``.
 
 ``TrackingConfig`` fixes shapes and control flow (a change recompiles). ``TrackingParams`` is a
-pytree of floats read inside jit, so a sweep over reward scales or randomisation ranges is a
-``vmap`` over params with one compiled program. Defaults follow BeyondMimic (see README).
+pytree of floats read inside jit (the start distribution and ``TaskParams``), so a sweep over
+reward scales or randomisation ranges is a ``vmap`` over params with one compiled program.
+Defaults follow BeyondMimic (see README).
 """
 
 from __future__ import annotations
@@ -154,18 +155,13 @@ class ResetParams:
 
 
 @struct.dataclass
-class TrackingParams:
-    """All traced parameters of the task (a pytree: vmap over it to sweep).
+class TaskParams:
+    """The task's traced parameters: rewards, terminations, CaT limits, randomisation ranges,
+    reset noise and observation noise (what a sweep varies; ``TeacherHyper.task``).
 
-    ``start_clip_probs`` (C,) and ``start_bin_probs`` (C, K) are the start-state distribution:
-    a reset draws a clip, then one of K equal time bins of it, then a uniform time inside. The
-    teacher's adaptive sampler rewrites them between iterations; ``default_params`` makes them
-    uniform.
     ``obs_noise`` maps actor observation term names to a uniform noise half-width.
     """
 
-    start_clip_probs: jax.Array
-    start_bin_probs: jax.Array
     reward: RewardParams = RewardParams()
     termination: TerminationParams = TerminationParams()
     constraints: ConstraintParams = ConstraintParams()
@@ -185,20 +181,39 @@ class TrackingParams:
     )
 
 
-def default_params(num_clips: int, num_bins: int = 1) -> TrackingParams:
-    """BeyondMimic-style defaults with a uniform start distribution."""
+@struct.dataclass
+class TrackingParams:
+    """All traced parameters of the env (a pytree: vmap over it to sweep).
+
+    ``start_clip_probs`` (C,) and ``start_bin_probs`` (C, K) are the start-state distribution:
+    a reset draws a clip, then one of K equal time bins of it, then a uniform time inside. The
+    teacher's adaptive sampler rewrites them between iterations; ``default_params`` makes them
+    uniform. ``task``: everything else (``TaskParams``).
+    """
+
+    start_clip_probs: jax.Array
+    start_bin_probs: jax.Array
+    task: TaskParams = TaskParams()
+
+
+def default_params(num_clips: int, num_bins: int = 1,
+                   task: TaskParams | None = None) -> TrackingParams:
+    """A uniform start distribution over ``num_clips`` clips of ``num_bins`` bins, with ``task``
+    (default: ``TaskParams()``, BeyondMimic-style)."""
     return TrackingParams(
         start_clip_probs=jnp.full((num_clips,), 1.0 / num_clips),
         start_bin_probs=jnp.full((num_clips, num_bins), 1.0 / num_bins),
+        task=TaskParams() if task is None else task,
     )
 
 
 def eval_params(params: TrackingParams) -> TrackingParams:
     """The same task without observation noise or reset noise (for evaluation)."""
-    return params.replace(
-        obs_noise={k: 0.0 for k in params.obs_noise},
+    task = params.task.replace(
+        obs_noise={k: 0.0 for k in params.task.obs_noise},
         reset=ResetParams(
             root_pos=(0.0, 0.0, 0.0), root_rot=0.0, root_lin_vel=0.0, root_ang_vel=0.0,
             joint_pos=0.0,
         ),
     )
+    return params.replace(task=task)

@@ -114,7 +114,7 @@ class TrackingEnv:
         """A new episode at reference ``clip``, time ``t`` seconds."""
         k_noise, k_domain, k_push, k_obs, k_info = jax.random.split(key, 5)
         ref = frame_at(self.lib, clip, t)
-        p = params.reset
+        p = params.task.reset
         kn = jax.random.split(k_noise, 6)
 
         def sym(k: jax.Array, half: jax.Array | float, shape: tuple) -> jax.Array:
@@ -137,7 +137,7 @@ class TrackingEnv:
             ref.joint_vel,
         ])
         if self.cfg.domain_randomization:
-            domain = sample_domain(k_domain, self.model, self.num_joints, params.randomization)
+            domain = sample_domain(k_domain, self.model, self.num_joints, params.task.randomization)
         else:
             domain = identity_domain(self.model, self.num_joints, self.ids.nominal_friction)
         model = self._model(domain)
@@ -197,15 +197,15 @@ class TrackingEnv:
         rel = relative_reference(robot, ref, anchor)
         errors = tracking_errors(robot, ref, rel, anchor)
         foot_force, undesired = contact_summary(self.ids, data)
-        terms = tracking_reward_terms(errors, params.reward)
+        terms = tracking_reward_terms(errors, params.task.reward)
         terms.update(
             penalty_terms(action, info.last_action, robot.joint_pos, self.joint_range,
-                          undesired, params.reward)
+                          undesired, params.task.reward)
         )
         scale = self.cfg.control_dt if self.cfg.reward_dt_scale else 1.0
         reward = jnp.where(is_nan, 0.0, scale * sum(terms.values()))
 
-        causes = (*termination_causes(robot, ref, self.ids, params.termination), is_nan)
+        causes = (*termination_causes(robot, ref, self.ids, params.task.termination), is_nan)
         terminated = jnp.any(jnp.stack(causes))
         clip_over = t >= self.lib.clip_duration(info.clip) - CLIP_END_TOL
         truncated = ((info.step >= self.cfg.episode_steps) | clip_over) & ~terminated
@@ -261,7 +261,7 @@ class TrackingEnv:
         |kp (q* - q) - kd q̇| / (fraction·τmax) - 1, with q* the target as MuJoCo applies it
         (clamped to the actuator's control range, the joint range).
         """
-        c = params.constraints
+        c = params.task.constraints
         q, qd = data.qpos[self.ids.qpos_adr], data.qvel[self.ids.dof_adr]
         target = jnp.clip(ctrl, self.joint_range[:, 0], self.joint_range[:, 1])
         torque = jnp.abs(self.kp * (target - q) - self.kd * qd) / (c.torque_fraction *
@@ -278,7 +278,7 @@ class TrackingEnv:
         return randomized_model(self.model, self.ids, domain)
 
     def _push_interval(self, key: jax.Array, params: TrackingParams) -> jax.Array:
-        lo, hi = params.randomization.push_interval
+        lo, hi = params.task.randomization.push_interval
         return jax.random.uniform(key, (), minval=lo, maxval=hi)
 
     def _maybe_push(
@@ -288,7 +288,7 @@ class TrackingEnv:
         if not self.cfg.domain_randomization:
             return data, next_push
         k_kick, k_next = jax.random.split(key)
-        p = params.randomization
+        p = params.task.randomization
         half = jnp.concatenate([jnp.asarray(p.push_lin_vel), jnp.asarray(p.push_ang_vel)])
         kick = half * jax.random.uniform(k_kick, (6,), minval=-1.0, maxval=1.0)
         due = next_push <= 0.0
@@ -310,7 +310,7 @@ class TrackingEnv:
         future = frame_at(self.lib, info.clip, info.time + offsets)
         proprio = O.proprio_terms(robot, self.default_joint_pos, info.last_action)
         reference = O.reference_terms(robot, future, anchor, with_anchor_pos=True)
-        noisy = O.add_noise(key, {**proprio, **reference}, params.obs_noise)
+        noisy = O.add_noise(key, {**proprio, **reference}, params.task.obs_noise)
         history = O.push_history(info.history, O.flatten_proprio(noisy))
         actor_parts = dict(noisy)
         if self.cfg.history > 1:  # the actor's H of the buffer's H_buf frames

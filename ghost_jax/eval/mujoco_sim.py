@@ -60,7 +60,7 @@ class Perturbation:
         ±``push_lin_vel`` / ±``push_ang_vel`` to the free joint's qvel (as the env's pushes).
       friction_scale: multiplies the sliding friction of every contact pair.
       mass_scale: multiplies every body's mass and inertia.
-      obs_noise: multiple of the training observation noise (``TrackingParams.obs_noise``).
+      obs_noise: multiple of the default training observation noise (``TaskParams.obs_noise``).
       action_latency: control steps between the policy's output and its application.
       seed: seeds pushes and observation noise.
     """
@@ -130,7 +130,7 @@ class MujocoRunner:
         self.joint_range = jnp.asarray(spec.joint_range, jnp.float32)
         self._observe, self._initial_history, self._evaluate = make_observer(
             pf.robot, self.cfg, self.actor_spec)
-        noise = default_params(1).obs_noise
+        noise = default_params(1).task.obs_noise
         self.noise = {k: jnp.float32(perturb.obs_noise * v) for k, v in noise.items()}
         self.push_every = (None if perturb.push_interval is None else
                            max(1, round(perturb.push_interval / pf.control_dt)))

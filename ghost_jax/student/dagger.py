@@ -41,6 +41,7 @@ import optax
 from brax.training.acme import running_statistics
 from flax import struct
 
+from ghost_jax.envs.config import TaskParams, default_params
 from ghost_jax.envs.state import EnvState
 from ghost_jax.envs.tracking import TrackingEnv
 from ghost_jax.student.denoiser import DiffusionStudent
@@ -157,8 +158,13 @@ def normalize_proprio(norm: NormState, proprio: jax.Array) -> jax.Array:
     return running_statistics.normalize(proprio, norm)
 
 
-def make_dagger(cfg: StudentConfig, env: TrackingEnv, teacher_policy: TeacherPolicy) -> Dagger:
-    """Pure DAgger functions for ``env`` labelled by ``teacher_policy`` (see module docstring)."""
+def make_dagger(cfg: StudentConfig, env: TrackingEnv, teacher_policy: TeacherPolicy,
+                task: TaskParams | None = None) -> Dagger:
+    """Pure DAgger functions for ``env`` labelled by ``teacher_policy`` (see module docstring).
+
+    ``task``: the env's traced task parameters (the teacher run's ``hyper.task``, so the student
+    distils in the task its teacher trained in); None: ``TaskParams()``.
+    """
     action_size = env.action_size
     sched = cosine_schedule(cfg.diffusion_steps)
     if cfg.kind == "diffusion":
@@ -169,7 +175,6 @@ def make_dagger(cfg: StudentConfig, env: TrackingEnv, teacher_policy: TeacherPol
                             optax.adamw(cfg.learning_rate))
     v_reset = jax.vmap(lambda e, k, p: e.reset(k, p), in_axes=(None, 0, None))
     v_step = jax.vmap(lambda e, s, a, p: e.step(s, a, p), in_axes=(None, 0, 0, None))
-    from ghost_jax.envs.config import default_params
 
     def act(params, norm: NormState, latent, proprio, seeds, step):
         """Actions (N, A) of raw proprio (N, H·P), normalised with ``norm`` here."""
@@ -188,7 +193,7 @@ def make_dagger(cfg: StudentConfig, env: TrackingEnv, teacher_policy: TeacherPol
 
     def init(key: jax.Array, env: TrackingEnv, latents: jax.Array) -> StudentState:
         k_net, k_env, k_seed, k_state = jax.random.split(key, 4)
-        params = default_params(env.lib.num_clips)
+        params = default_params(env.lib.num_clips, task=task)
         env_state = v_reset(env, jax.random.split(k_env, cfg.num_envs), params)
         latent, proprio = student_inputs(env, env_state, latents, cfg.history)
         if cfg.kind == "mlp":
@@ -214,7 +219,7 @@ def make_dagger(cfg: StudentConfig, env: TrackingEnv, teacher_policy: TeacherPol
         return diffusion_loss(net_params, apply, sched, key, (latent, proprio), label)
 
     def iteration(state: StudentState, env: TrackingEnv, latents: jax.Array, teacher: Any):
-        env_params = default_params(env.lib.num_clips)
+        env_params = default_params(env.lib.num_clips, task=task)
         frac = jnp.clip(state.iteration / max(cfg.beta_iterations, 1), 0.0, 1.0)
         beta = cfg.beta_start * (1.0 - frac) if cfg.beta_iterations else 0.0
 

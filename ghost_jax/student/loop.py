@@ -250,8 +250,9 @@ def load_student_run(
     """A student run's newest checkpoint, its env (its clips, or ``motions``) and latents."""
     run_dir = Path(run_dir)
     cfg = config_from_dict(expect_kind(run_dir, KIND))
-    env, latents = student_env(cfg, _teacher_config(cfg), motions, fps, log)
-    dagger = make_dagger(cfg.student, env, _no_teacher)
+    teacher_cfg = _teacher_config(cfg)
+    env, latents = student_env(cfg, teacher_cfg, motions, fps, log)
+    dagger = make_dagger(cfg.student, env, _no_teacher, teacher_cfg.hyper.task)
     template = jax.eval_shape(dagger.init, jax.random.PRNGKey(cfg.seed), env, latents)
     saved = restore_latest(run_dir / "checkpoints", template)
     if saved is None:
@@ -286,7 +287,7 @@ def train_student(
 
     teacher_params = (teacher_state.ppo.params, teacher_state.actor_norm)
 
-    dagger = make_dagger(cfg.student, env, teacher_policy)
+    dagger = make_dagger(cfg.student, env, teacher_policy, teacher_cfg.hyper.task)
     t0 = time.time()
     key = jax.random.PRNGKey(cfg.seed)
     update = jax.jit(dagger.update, donate_argnums=(0,))

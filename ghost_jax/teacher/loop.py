@@ -27,6 +27,7 @@ from pathlib import Path
 import jax
 import orbax.checkpoint as ocp
 
+from ghost_jax import settings
 from ghost_jax.envs.config import TrackingConfig
 from ghost_jax.envs.tracking import TrackingEnv, make_tracking_env
 from ghost_jax.eval.mjx_eval import Evaluator, eval_row
@@ -60,6 +61,8 @@ class RunConfig:
 
     teacher: TeacherConfig
     env: TrackingConfig = TrackingConfig()
+    # traced: PPO, sampler, CaT and task parameters
+    hyper: TeacherHyper = dataclasses.field(default_factory=TeacherHyper)
     motions: tuple[str, ...] = ()  # empty: the built-in set
     motion_fps: float | None = None  # frame rate of inputs that carry none
     robot: str = "g1"
@@ -92,9 +95,11 @@ def run_config_from_dict(d: dict) -> RunConfig:
     t["loss"] = PPOLossConfig(**t["loss"])
     env = dict(d["env"])
     env["future_steps"] = tuple(env["future_steps"])
-    return RunConfig(teacher=TeacherConfig(**t), env=TrackingConfig(**env),
+    # runs written before ``hyper`` was saved trained with the defaults
+    hyper = settings.from_dict(TeacherHyper(), d.get("hyper", {}), "hyper")
+    return RunConfig(teacher=TeacherConfig(**t), env=TrackingConfig(**env), hyper=hyper,
                      **{k: (tuple(v) if k == "motions" else v) for k, v in d.items()
-                        if k not in ("teacher", "env")})
+                        if k not in ("teacher", "env", "hyper")})
 
 
 def build_env(cfg: RunConfig, motions: tuple[str, ...] | None = None,
@@ -157,7 +162,7 @@ def load_run(run_dir: Path) -> tuple[RunConfig, Teacher, TrainState, TrackingEnv
     env = build_env(cfg)
     teacher = make_train(dataclasses.replace(cfg.teacher, num_envs=cfg.teacher.num_minibatches),
                          env)
-    template = jax.eval_shape(teacher.init, jax.random.PRNGKey(cfg.seed), TeacherHyper(), env)
+    template = jax.eval_shape(teacher.init, jax.random.PRNGKey(cfg.seed), cfg.hyper, env)
     state = restore_latest(run_dir / "checkpoints", template)
     if state is None:
         raise FileNotFoundError(f"{run_dir}: no checkpoint to evaluate")
@@ -178,7 +183,7 @@ def train(cfg: RunConfig, run_dir: Path, resume: bool = False, log: Log = print)
     env = build_env(cfg)
     teacher = make_train(cfg.teacher, env)
     cfg = dataclasses.replace(cfg, teacher=teacher.cfg)
-    hyper = TeacherHyper()
+    hyper = cfg.hyper
     t0 = time.time()
     key = jax.random.PRNGKey(cfg.seed)
     update = jax.jit(teacher.update, donate_argnums=(0,))

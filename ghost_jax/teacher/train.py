@@ -23,7 +23,7 @@ from brax.training.acme import running_statistics
 from flax import struct
 
 from ghost_jax import runs
-from ghost_jax.envs.config import TrackingParams, default_params
+from ghost_jax.envs.config import TaskParams, TrackingParams, default_params
 from ghost_jax.envs.state import EnvState
 from ghost_jax.envs.tracking import TrackingEnv
 from ghost_jax.nets.actor_critic import ActorCritic, NetworkConfig, act, make_actor_critic
@@ -79,10 +79,14 @@ class TeacherConfig:
 
 @struct.dataclass
 class TeacherHyper:
-    """Every traced hyperparameter of a run: PPO's, the sampler's and the task's."""
+    """Every traced hyperparameter of a run: PPO's, the sampler's, CaT's and the task's
+    (``TaskParams``: rewards, terminations, randomisation, noise). ``RunConfig.hyper`` holds a
+    run's (``--hyper KEY=VALUE`` sets them); a stack of them with a leading axis sweeps as one
+    ``vmap`` (``teacher/sweep.py``)."""
 
     ppo: PPOHyper = PPOHyper()
     sampler: sampling.SamplerParams = sampling.SamplerParams()
+    task: TaskParams = TaskParams()
     # CaT: p_max of each constraint ramps linearly from 0 to cat_p_final over cat_ramp_steps
     # env steps (LaCoLoco: 0.1 over 30k steps of a 4096-env batch, here counted per env).
     cat_p_final: tuple[float, float, float] = (0.1, 0.1, 0.1)
@@ -163,8 +167,8 @@ def make_train(cfg: TeacherConfig, env: TrackingEnv) -> Teacher:
         key_net, key_env, key_state = jax.random.split(key, 3)
         params = network.init(key_net)
         sampler = sampling.init_sampler(env.lib.clip_length, cfg.num_bins)
-        env_params = _start_distribution(default_params(env.lib.num_clips, cfg.num_bins),
-                                         sampler, hyper.sampler)
+        env_params = _start_distribution(
+            default_params(env.lib.num_clips, cfg.num_bins, hyper.task), sampler, hyper.sampler)
         env_state = v_reset(env, jax.random.split(key_env, cfg.num_envs), env_params)
         state = TrainState(
             ppo=init_train_state(params, optimizer, hyper.ppo),
@@ -255,7 +259,8 @@ def make_train(cfg: TeacherConfig, env: TrackingEnv) -> Teacher:
         sampler = sampling.update(state.sampler, ends["clip"].reshape(-1), bins.reshape(-1),
                                   (ends["termination"] > 0).reshape(-1), hyper.sampler,
                                   ended=ended.reshape(-1))
-        env_params = _start_distribution(state.env_params, sampler, hyper.sampler)
+        env_params = _start_distribution(state.env_params, sampler, hyper.sampler).replace(
+            task=hyper.task)  # the hyperparameters, not the checkpoint, say what the task is
         new_state = TrainState(ppo_state, actor_norm, critic_norm, sampler, env_params,
                                env_state, cat_state, key, state.iteration + 1)
         metrics = _iteration_metrics(env_metrics, ends, sgd_metrics, sampler, traj)

@@ -51,6 +51,31 @@ def test_bad_sizes_end_in_one_line_before_anything_is_written(tmp_path, capsys, 
     assert not out.exists()
 
 
+@pytest.mark.parametrize("flags, words", [
+    (["teacher", "--hyper", "ppo.lrr=1"], "unknown setting 'ppo.lrr'; ppo has: clip_eps"),
+    (["teacher", "--hyper", "task.randomization.friction=[1]"], "expected a list of 2 numbers"),
+    (["sweep", "--grid", "ppo.lr=1e-3"], "expected KEY=[V1,V2,...]"),
+    (["sweep", "--grid", "ppo.lr=[1e-3]", "--resume"], "--resume: not for sweeps"),
+    (["sweep", "--grid", "sampler.horizon=[2,4]"], "differs from member 0 in a static setting"),
+    (["sweep", "--grid", "ppo.lr=[1e-3]", "--seeds", "0"], "--seeds must be >= 1"),
+    (["sweep", "--grid", "ppo.lr=[1e-3]", "--num-envs", "0"], "num_envs = 0"),
+])
+def test_bad_hyperparameters_and_grids_end_in_one_line(tmp_path, capsys, flags, words):
+    from ghost_jax.cli.main import main
+
+    out = tmp_path / "run"
+    kind, *rest = flags
+    assert main(["train", kind, "--out", str(out), "--network", "mlp", *rest]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and words in err and err.count("\n") == 1
+    assert not out.exists()
+
+
+def test_hyper_flags_reach_the_run_config():
+    cfg = run_config(_cmd("--hyper", "ppo.entropy_coef=0.01", "task.reward.joint_pos_sigma=0.4"))
+    assert cfg.hyper.ppo.entropy_coef == 0.01 and cfg.hyper.task.reward.joint_pos_sigma == 0.4
+
+
 @pytest.mark.parametrize("raised, code, words", [
     ("nonfinite", 1, "error: parameters became non-finite at update 3"),
     ("interrupt", 130, "interrupted"),

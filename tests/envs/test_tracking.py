@@ -125,9 +125,9 @@ def test_clip_played_from_its_start_ends_at_its_control_step_count(setup):
     _, lib, env, params, _, step, reset_at = setup
     clips = jnp.arange(N, dtype=jnp.int32)
     expected = np.asarray(lib.clip_control_steps(env.cfg.control_dt))[:N]
-    off = params.termination.replace(anchor_height=1e6, anchor_gravity_z=1e6,
+    off = params.task.termination.replace(anchor_height=1e6, anchor_gravity_z=1e6,
                                      end_effector_height=1e6, body_pos_error=1e6)
-    free = params.replace(termination=off)
+    free = params.replace(task=params.task.replace(termination=off))
     state = reset_at(env, jax.random.split(jax.random.PRNGKey(6), N), free, clips,
                      jnp.zeros(N))
     first_truncation = np.zeros(N, int)
@@ -156,7 +156,7 @@ def test_cat_torque_uses_the_target_as_mujoco_clamps_it(setup):
     assert ctrl[j] > hi[j] + 0.5
     q = np.asarray(out.data.qpos)[:, np.asarray(env.ids.qpos_adr)]
     qd = np.asarray(out.data.qvel)[:, np.asarray(env.ids.dof_adr)]
-    c = params.constraints
+    c = params.task.constraints
     torque = np.abs(np.asarray(env.kp) * (np.clip(ctrl, lo, hi) - q) - np.asarray(env.kd) * qd)
     expected = (torque / (c.torque_fraction * np.asarray(env.torque_limit))).max(axis=1) - 1
     np.testing.assert_allclose(np.asarray(out.constraints)[:, 2], expected, rtol=1e-4,
@@ -167,5 +167,6 @@ def test_compiled_once(setup):
     _, _, env, params, reset, step, _ = setup
     # A second call with new values (same shapes) must not retrace: assert_max_traces(n=1).
     state = reset(env, jax.random.split(jax.random.PRNGKey(5), N), params)
-    p2 = params.replace(reward=params.reward.replace(body_pos_sigma=0.5))
+    p2 = params.replace(task=params.task.replace(
+        reward=params.task.reward.replace(body_pos_sigma=0.5)))
     step(env, state, jnp.ones((N, env.action_size)) * 0.1, p2)

@@ -97,10 +97,50 @@ def test_train_interrupt_resume(tmp_path, monkeypatch, tiny_teacher_run):
     assert int(restored.iteration) == 4
 
 
+def test_sweep_members_are_runs(tmp_path, tiny_teacher_run):
+    """A 2-member sweep (one vmapped program) writes two teacher runs that resume as runs."""
+    from ghost_jax.teacher.sweep import run_sweep
+
+    cfg = _cfg(tiny_teacher_run, 16, None)  # one update of one 16-step iteration
+    record = run_sweep(cfg, {"ppo.lr": [1e-3, 3e-4]}, seeds=1, out=tmp_path / "sweep",
+                       log=lambda _: None)
+    assert json.loads((tmp_path / "sweep" / "sweep.json").read_text()) == json.loads(
+        json.dumps(record))
+    members = record["members"]
+    assert [m["overrides"] for m in members] == [{"ppo.lr": 1e-3}, {"ppo.lr": 3e-4}]
+    assert all(m["diverged_at"] is None and m["final"]["iteration"] == 1 for m in members)
+    assert record["env_steps_per_member"] == 16
+    run = tmp_path / "sweep" / members[1]["run_dir"]
+    assert json.loads((run / "config.json").read_text())["hyper"]["ppo"]["lr"] == 3e-4
+    assert json.loads((run / "eval.json").read_text())["overall"] == members[1]["eval"]
+    # the member is an ordinary run: its checkpoint loads, and training resumes from it
+    member_cfg, _, state, _ = loop.load_run(run)
+    assert member_cfg.hyper.ppo.lr == 3e-4 and int(state.iteration) == 1
+    notes = []
+    resumed = loop.train(dataclasses.replace(member_cfg, total_steps=32), run, resume=True,
+                         log=notes.append)
+    assert "resumed from iteration 1" in notes and int(resumed.iteration) == 2
+    rows = list(csv.DictReader((run / "metrics.csv").open()))
+    assert [int(float(r["iteration"])) for r in rows] == [1, 2]
+    with pytest.raises(ValueError, match="already holds a sweep"):
+        run_sweep(cfg, {"ppo.lr": [1e-3]}, seeds=1, out=tmp_path / "sweep")
+
+
 def test_run_config_round_trips(tiny_teacher_run):
     cfg = _cfg(tiny_teacher_run, 100, 2.5)
     again = loop.run_config_from_dict(json.loads(json.dumps(loop.run_config_to_dict(cfg))))
     assert again == cfg
+    # traced hyperparameters ride along in config.json; a config.json from before they were
+    # saved (no "hyper") loads with the defaults
+    from ghost_jax import settings
+
+    tuned = dataclasses.replace(cfg, hyper=settings.with_overrides(
+        cfg.hyper, ["ppo.lr=3e-4", "task.termination.body_pos_error=0.4"]))
+    saved = json.loads(json.dumps(loop.run_config_to_dict(tuned)))
+    assert saved["hyper"]["task"]["termination"]["body_pos_error"] == 0.4
+    assert loop.run_config_from_dict(saved) == tuned
+    del saved["hyper"]
+    assert loop.run_config_from_dict(saved) == cfg
 
 
 def test_nonfinite_params_are_detected():
