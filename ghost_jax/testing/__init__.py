@@ -1,5 +1,5 @@
 """Test toolkit shipped with the package: probe environments for the learners."""
 
-from ghost_jax.testing.probe_env import ProbeEnv
+from ghost_jax.testing.probe_env import ProbeEnv, probe_teacher_config
 
-__all__ = ["ProbeEnv"]
+__all__ = ["ProbeEnv", "probe_teacher_config"]

@@ -8,6 +8,9 @@ mean to ``target`` and the value of the observation to the expected reward under
 
 from __future__ import annotations
 
+import dataclasses
+from typing import TYPE_CHECKING, Any
+
 import jax
 import jax.numpy as jnp
 from flax import struct
@@ -15,6 +18,9 @@ from flax import struct
 from ghost_jax.envs.config import TrackingParams
 from ghost_jax.envs.obs_spec import ObsSpec, ObsTerm
 from ghost_jax.envs.state import Observation
+
+if TYPE_CHECKING:
+    from ghost_jax.teacher.train import TeacherConfig
 
 
 @struct.dataclass
@@ -78,3 +84,16 @@ class ProbeEnv:
     def step(self, state: ProbeState, action: jax.Array, params: TrackingParams) -> ProbeState:
         reward = 1.0 - jnp.mean(jnp.square(action - self.target))
         return self._state(reward, jnp.float32(1.0))
+
+
+def probe_teacher_config(**changes: Any) -> TeacherConfig:
+    """A teacher small enough to compile in seconds on the probe env: 16 envs × 4 steps,
+    2 epochs × 2 minibatches, 3 iterations per update, 8-wide MLPs; ``changes`` replace
+    fields."""
+    from ghost_jax.nets.actor_critic import NetworkConfig
+    from ghost_jax.teacher.train import TeacherConfig
+
+    cfg = TeacherConfig(num_envs=16, rollout_steps=4, num_epochs=2, num_minibatches=2,
+                        iterations_per_update=3, num_bins=1, normalize_obs=False,
+                        network=NetworkConfig(kind="mlp", actor_hidden=(8,), critic_hidden=(8,)))
+    return dataclasses.replace(cfg, **changes)

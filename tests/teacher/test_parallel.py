@@ -11,16 +11,12 @@ import textwrap
 SCRIPT = textwrap.dedent("""
     import json, sys
     import jax, jax.numpy as jnp
-    from ghost_jax.nets.actor_critic import NetworkConfig
     from ghost_jax.teacher.parallel import make_mesh, shard_train_state
-    from ghost_jax.teacher.train import TeacherConfig, TeacherHyper, make_train
-    from ghost_jax.testing import ProbeEnv
+    from ghost_jax.teacher.train import TeacherHyper, make_train
+    from ghost_jax.testing import ProbeEnv, probe_teacher_config
 
     env = ProbeEnv.create(jnp.array([0.5, -0.3]))
-    cfg = TeacherConfig(num_envs=16, rollout_steps=4, num_epochs=2, num_minibatches=2,
-                        iterations_per_update=3, num_bins=1, normalize_obs=True,
-                        network=NetworkConfig(kind="mlp", actor_hidden=(8,),
-                                              critic_hidden=(8,)))
+    cfg = probe_teacher_config(normalize_obs=True)
     teacher = make_train(cfg, env)
     hyper = TeacherHyper()
     out = {}

@@ -8,10 +8,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from ghost_jax.nets.actor_critic import NetworkConfig
 from ghost_jax.teacher import sweep as sw
-from ghost_jax.teacher.train import TeacherConfig, TeacherHyper, make_train
-from ghost_jax.testing import ProbeEnv
+from ghost_jax.teacher.train import TeacherHyper, make_train
+from ghost_jax.testing import ProbeEnv, probe_teacher_config
 
 
 def test_grid_is_the_product_of_its_axes():
@@ -33,10 +32,7 @@ def test_members_must_share_static_settings():
 
 def test_vmapped_members_equal_their_single_runs():
     env = ProbeEnv.create(jnp.array([0.5, -0.3]))
-    cfg = TeacherConfig(num_envs=16, rollout_steps=4, num_epochs=2, num_minibatches=2,
-                        iterations_per_update=3, num_bins=1, normalize_obs=False,
-                        network=NetworkConfig(kind="mlp", actor_hidden=(8,),
-                                              critic_hidden=(8,)))
+    cfg = probe_teacher_config()
     teacher = make_train(cfg, env)
     combos = [{"ppo.lr": 1e-3, "task.reward.body_pos_sigma": 0.2},
               {"ppo.lr": 1e-2, "task.reward.body_pos_sigma": 0.4}]
@@ -72,9 +68,8 @@ def test_vmapped_members_equal_their_single_runs():
 
 def test_keep_good_holds_a_diverged_members_last_finite_state():
     env = ProbeEnv.create(jnp.array([0.1]))
-    cfg = TeacherConfig(num_envs=4, rollout_steps=2, num_epochs=1, num_minibatches=1,
-                        iterations_per_update=1, num_bins=1, normalize_obs=False,
-                        network=NetworkConfig(kind="mlp", actor_hidden=(4,), critic_hidden=(4,)))
+    cfg = probe_teacher_config(num_envs=4, rollout_steps=2, num_epochs=1, num_minibatches=1,
+                               iterations_per_update=1)
     teacher = make_train(cfg, env)
     sweep = sw.make_sweep(teacher)
     stacked = sw.stack([TeacherHyper(), TeacherHyper()])
