@@ -74,8 +74,9 @@ class Eval:
 class TrainSweep(TrainTeacher):
     """Train a grid of traced hyperparameters x seeds as one vmapped program; each member a run.
 
-    Every member is checkpointed and evaluated once, after the last update (--checkpoint-every
-    and --eval-every do not apply; --resume, --minutes and --devices are refused).
+    Every member is checkpointed and evaluated (unless --no-evaluate) once, after the last
+    update (--checkpoint-every and --eval-every do not apply; --resume, --minutes and --devices
+    are refused).
     """
 
     grid: tuple[str, ...] = ()
@@ -140,13 +141,13 @@ def run_train_sweep(cmd: TrainSweep) -> int:
     if any(per_run.values()):
         raise ValueError(f"{', '.join(k for k, v in per_run.items() if v)}: not for sweeps "
                          "(resume a member's run directory with train teacher --resume)")
-    record = run_sweep(run_config(cmd), parse_grid(cmd.grid), cmd.seeds, cmd.out)
+    record = run_sweep(run_config(cmd), parse_grid(cmd.grid), cmd.seeds, cmd.out,
+                       evaluate=cmd.evaluate)
     for m in record["members"]:
-        ev = m["eval"]
-        print(f"{m['run_dir']}  seed {m['seed']}  {json.dumps(m['overrides'])}  "
-              f"success {ev['success']:.2f}  E_mpkpe {ev['e_mpkpe']:.3f} m"
-              + (f"  diverged at update {m['diverged_at']}" if m["diverged_at"] is not None
-                 else ""))
+        ev, at = m["eval"], m["diverged_at"]
+        print(f"{m['run_dir']}  seed {m['seed']}  {json.dumps(m['overrides'])}"
+              + (f"  success {ev['success']:.2f}  E_mpkpe {ev['e_mpkpe']:.3f} m" if ev else "")
+              + (f"  diverged at update {at}" if at is not None else ""))
     print(f"sweep: {cmd.out / 'sweep.json'} (each member a teacher run directory)")
     return 0
 

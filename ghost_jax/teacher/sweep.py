@@ -113,9 +113,10 @@ def make_sweep(teacher: Teacher) -> Sweep:
 
 
 def run_sweep(cfg: loop.RunConfig, axes: Mapping[str, Sequence[Any]], seeds: int, out: Path,
-              log: Log = print) -> dict[str, Any]:
-    """Train the grid ``axes`` × ``seeds`` seeds (from ``cfg.seed``) of ``cfg`` into ``out``;
-    returns ``sweep.json``'s content (also written to ``out``)."""
+              evaluate: bool = True, log: Log = print) -> dict[str, Any]:
+    """Train the grid ``axes`` × ``seeds`` seeds (from ``cfg.seed``) of ``cfg`` into ``out``,
+    then evaluate every member in MJX (unless not ``evaluate``); returns ``sweep.json``'s
+    content (also written to ``out``)."""
     out = Path(out)
     if cfg.env.physics_impl != "jax" or cfg.devices != 1:
         raise ValueError("a sweep runs MJX-JAX on one device (--physics jax, --devices 1)")
@@ -151,18 +152,20 @@ def run_sweep(cfg: loop.RunConfig, axes: Mapping[str, Sequence[Any]], seeds: int
         for i in range(len(members)):
             rows[i].append(_row(metrics, i, iteration, cfg, time.time() - t0))
     train_wall = time.time() - t0
-    evaluator = Evaluator(env, lambda p, obs: teacher.policy(p[0], p[1], obs))
+    evaluator = (Evaluator(env, lambda p, obs: teacher.policy(p[0], p[1], obs)) if evaluate
+                 else None)
     results = []
     for i, (combo, seed) in enumerate(members):
         run_dir = out / f"member_{i:03d}"
         tree = jax.device_get(member(good, i))
-        result = evaluator((tree["ppo"].params, tree["actor_norm"]))
+        result = (None if evaluator is None
+                  else evaluator((tree["ppo"].params, tree["actor_norm"])))
         kept = rows[i][:diverged_at[i]]  # the rows of the updates its kept state has seen
         _write_member(run_dir, dataclasses.replace(cfg, hyper=hypers[i], seed=seed), tree,
                       kept, result)
         results.append({"run_dir": run_dir.name, "seed": seed, "overrides": combo,
                         "diverged_at": diverged_at[i], "final": kept[-1] if kept else None,
-                        "eval": result["overall"]})
+                        "eval": None if result is None else result["overall"]})
     record = {"axes": {k: list(v) for k, v in axes.items()}, "seeds": seeds,
               "num_envs": cfg.teacher.num_envs, "updates": total,
               "env_steps_per_member": total * cfg.teacher.iterations_per_update
@@ -182,9 +185,9 @@ def _row(metrics: dict, i: int, iteration: int, cfg: loop.RunConfig, wall: float
 
 
 def _write_member(run_dir: Path, cfg: loop.RunConfig, tree: dict,
-                  rows: list[dict[str, float]], result: dict) -> None:
-    """One member as a teacher run directory: config.json, a checkpoint, metrics.csv,
-    eval.json."""
+                  rows: list[dict[str, float]], result: dict | None) -> None:
+    """One member as a teacher run directory: config.json, a checkpoint, metrics.csv and
+    (with a ``result``) eval.json."""
     run_dir.mkdir(parents=True)
     (run_dir / "config.json").write_text(json.dumps(loop.run_config_to_dict(cfg), indent=1))
     iteration = int(tree["iteration"])
@@ -196,4 +199,5 @@ def _write_member(run_dir: Path, cfg: loop.RunConfig, tree: dict,
             writer = csv.DictWriter(f, sorted(rows[0]))
             writer.writeheader()
             writer.writerows(rows)
-    write_eval(run_dir, result, iteration, iteration * cfg.teacher.steps_per_iteration)
+    if result is not None:
+        write_eval(run_dir, result, iteration, iteration * cfg.teacher.steps_per_iteration)
