@@ -134,23 +134,7 @@ def run_sweep(cfg: loop.RunConfig, axes: Mapping[str, Sequence[Any]], seeds: int
     sweep = make_sweep(teacher)
     keys = jnp.stack([jax.random.PRNGKey(seed) for _, seed in members])
     t0 = time.time()
-    state = sweep.init(keys, stacked, env)
-    good = jax.tree.map(jnp.copy, loop.checkpoint_tree(state))  # update() donates state
-    diverged_at = [None] * len(members)
-    rows: list[list[dict[str, float]]] = [[] for _ in members]
-    total = cfg.num_updates()
-    for u in track(range(total), description=f"sweep of {len(members)}"):
-        state, metrics = sweep.update(state, stacked, env)
-        good, finite = sweep.keep_good(good, state)
-        finite, metrics = np.asarray(finite), jax.device_get(metrics)
-        for i in np.flatnonzero(~finite):
-            if diverged_at[i] is None:
-                diverged_at[i] = u
-                log(f"member {i}: parameters non-finite at update {u}; its last finite "
-                    "state is kept")
-        iteration = (u + 1) * cfg.teacher.iterations_per_update
-        for i in range(len(members)):
-            rows[i].append(_row(metrics, i, iteration, cfg, time.time() - t0))
+    good, rows, diverged_at = _train(sweep, keys, stacked, env, cfg, log)
     train_wall = time.time() - t0
     evaluator = (Evaluator(env, lambda p, obs: teacher.policy(p[0], p[1], obs)) if evaluate
                  else None)
@@ -167,12 +151,37 @@ def run_sweep(cfg: loop.RunConfig, axes: Mapping[str, Sequence[Any]], seeds: int
                         "diverged_at": diverged_at[i], "final": kept[-1] if kept else None,
                         "eval": None if result is None else result["overall"]})
     record = {"axes": {k: list(v) for k, v in axes.items()}, "seeds": seeds,
-              "num_envs": cfg.teacher.num_envs, "updates": total,
-              "env_steps_per_member": total * cfg.teacher.iterations_per_update
+              "num_envs": cfg.teacher.num_envs, "updates": cfg.num_updates(),
+              "env_steps_per_member": cfg.num_updates() * cfg.teacher.iterations_per_update
               * cfg.teacher.steps_per_iteration,
               "train_wall_s": train_wall, "wall_s": time.time() - t0, "members": results}
     (out / "sweep.json").write_text(json.dumps(record, indent=1, default=float))
     return record
+
+
+def _train(sweep: Sweep, keys: jax.Array, stacked: TeacherHyper, env: Any,
+           cfg: loop.RunConfig, log: Log) -> tuple[dict, list[list[dict]], list[int | None]]:
+    """All ``cfg.num_updates()`` updates of every member: (each member's newest finite
+    checkpoint parts, stacked; its metrics.csv rows; the update it diverged at, or None)."""
+    t0 = time.time()
+    state = sweep.init(keys, stacked, env)
+    good = jax.tree.map(jnp.copy, loop.checkpoint_tree(state))  # update() donates state
+    num = keys.shape[0]
+    diverged_at: list[int | None] = [None] * num
+    rows: list[list[dict[str, float]]] = [[] for _ in range(num)]
+    for u in track(range(cfg.num_updates()), description=f"sweep of {num}"):
+        state, metrics = sweep.update(state, stacked, env)
+        good, finite = sweep.keep_good(good, state)
+        finite, metrics = np.asarray(finite), jax.device_get(metrics)
+        for i in np.flatnonzero(~finite):
+            if diverged_at[i] is None:
+                diverged_at[i] = u
+                log(f"member {i}: parameters non-finite at update {u}; its last finite "
+                    "state is kept")
+        iteration = (u + 1) * cfg.teacher.iterations_per_update
+        for i in range(num):
+            rows[i].append(_row(metrics, i, iteration, cfg, time.time() - t0))
+    return good, rows, diverged_at
 
 
 def _row(metrics: dict, i: int, iteration: int, cfg: loop.RunConfig, wall: float
