@@ -33,7 +33,7 @@ import mujoco
 import numpy as np
 
 from ghost_jax.envs import observations as O
-from ghost_jax.envs.config import TerminationParams, default_params
+from ghost_jax.envs.config import TaskParams, TerminationParams
 from ghost_jax.envs.physics import physics_ids, tracking_model
 from ghost_jax.envs.tracking import TERMINATION_METRICS
 from ghost_jax.eval.metrics import STEP_METRICS
@@ -130,7 +130,7 @@ class MujocoRunner:
         self.joint_range = jnp.asarray(spec.joint_range, jnp.float32)
         self._observe, self._initial_history, self._evaluate = make_observer(
             pf.robot, self.cfg, self.actor_spec)
-        noise = default_params(1).task.obs_noise
+        noise = TaskParams().obs_noise
         self.noise = {k: jnp.float32(perturb.obs_noise * v) for k, v in noise.items()}
         self.push_every = (None if perturb.push_interval is None else
                            max(1, round(perturb.push_interval / pf.control_dt)))
