@@ -46,16 +46,17 @@ def params_finite(params: Any) -> jax.Array:
 
 
 def restore_newest(ckpt_dir: Path, tree: Any, valid: Callable[[Any], bool] | None = None,
-                   log: Log = print, set_aside: bool = False) -> Any | None:
+                   log: Log = print, set_aside: bool = False, partial: bool = False
+                   ) -> Any | None:
     """The newest usable checkpoint in ``ckpt_dir`` shaped like ``tree`` (None if there is none);
     ``restore_newest_step`` without the step."""
-    found = restore_newest_step(ckpt_dir, tree, valid, log, set_aside)
+    found = restore_newest_step(ckpt_dir, tree, valid, log, set_aside, partial)
     return None if found is None else found[1]
 
 
 def restore_newest_step(ckpt_dir: Path, tree: Any, valid: Callable[[Any], bool] | None = None,
                         log: Log = print, set_aside: bool = False,
-                        partial: bool = False) -> tuple[int, Any] | None:
+                        partial: bool = False, numpy: bool = False) -> tuple[int, Any] | None:
     """(step, tree) of the newest usable checkpoint in ``ckpt_dir`` (None if there is none).
 
     ``tree`` holds arrays or ``jax.ShapeDtypeStruct``s (``jax.eval_shape``). Every leaf is
@@ -66,17 +67,22 @@ def restore_newest_step(ckpt_dir: Path, tree: Any, valid: Callable[[Any], bool] 
     is skipped with a note and the one before it is used. ``set_aside`` (for a resume, which
     will save again) moves skipped ones to ``<ckpt_dir>.skipped/`` so that new saves of those
     steps are not refused as older than them. Checkpoints that exist but none usable raise
-    ``UnusableCheckpoints``. ``partial``: restore only the leaves ``tree`` names, as NumPy arrays
-    (an export reads the actor out of a whole train state without a device).
+    ``UnusableCheckpoints``. ``partial``: restore only the leaves ``tree`` names (a checkpoint
+    may hold more, e.g. parts an older version saved). ``numpy``: as NumPy arrays, not on a
+    device (with ``partial``, an export reads the actor out of a whole train state).
     """
     ckpt_dir = Path(ckpt_dir).resolve()
     if not ckpt_dir.is_dir():
         return None
-    if partial:
-        as_numpy = jax.tree.map(lambda _: ocp.RestoreArgs(restore_type=np.ndarray), tree)
-        args = ocp.args.PyTreeRestore(tree, restore_args=as_numpy, partial_restore=True)
+    device = jax.sharding.SingleDeviceSharding(jax.devices()[0])
+    if numpy:
+        restore_args = jax.tree.map(lambda _: ocp.RestoreArgs(restore_type=np.ndarray), tree)
     else:
-        device = jax.sharding.SingleDeviceSharding(jax.devices()[0])
+        restore_args = jax.tree.map(lambda x: ocp.ArrayRestoreArgs(
+            sharding=device, global_shape=x.shape, dtype=x.dtype), tree)
+    if partial or numpy:
+        args = ocp.args.PyTreeRestore(tree, restore_args=restore_args, partial_restore=partial)
+    else:
         args = ocp.args.StandardRestore(jax.tree.map(
             lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=device), tree))
     skipped: list[int] = []

@@ -24,15 +24,6 @@ def to_dict(obj: Any) -> dict[str, Any]:
     return json.loads(json.dumps(dataclasses.asdict(obj)))
 
 
-def leaf_keys(obj: Any, prefix: str = "") -> list[str]:
-    """The dotted key of every leaf setting of ``obj``, in field order."""
-    children = _children(obj)
-    if children is None:
-        return [prefix]
-    return [k for name, child in children.items()
-            for k in leaf_keys(child, f"{prefix}.{name}" if prefix else name)]
-
-
 def from_dict(template: T, values: Mapping[str, Any], where: str = "") -> T:
     """``template`` with the settings of ``values`` (nested as ``to_dict`` writes them); keys
     that ``values`` leaves out keep the template's value."""

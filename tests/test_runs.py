@@ -88,8 +88,15 @@ def test_partial_restore_reads_a_subtree_as_numpy(tmp_path):
         mgr.wait_until_finished()
     item = {"w": jax.ShapeDtypeStruct((3,), np.float32)}
     step, tree = restore_newest_step(ckpt, item, lambda t: bool(np.all(np.isfinite(t["w"]))),
-                                     log=lambda *_: None, partial=True)
+                                     log=lambda *_: None, partial=True, numpy=True)
     assert step == 1 and set(tree) == {"w"} and isinstance(tree["w"], np.ndarray)
+    # on the device: what a resume of a checkpoint with parts the run no longer keeps does
+    tree = restore_newest(ckpt, item, lambda t: bool(np.all(np.isfinite(t["w"]))),
+                          log=lambda *_: None, partial=True)
+    assert set(tree) == {"w"} and isinstance(tree["w"], jax.Array)
+    np.testing.assert_array_equal(tree["w"], np.ones(3))
+    with pytest.raises(UnusableCheckpoints):  # without partial, the extra part is a mismatch
+        restore_newest(ckpt, item, log=lambda *_: None)
 
 
 def test_last_alive_skips_donated_and_rejected_states():

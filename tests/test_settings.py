@@ -24,13 +24,6 @@ def test_overrides_reach_nested_leaves_and_round_trip():
     assert settings.from_dict(TeacherHyper(), settings.to_dict(h)) == h
 
 
-def test_leaf_keys_name_every_setting():
-    keys = settings.leaf_keys(TeacherHyper())
-    assert "ppo.lr" in keys and "task.reward.body_pos_sigma" in keys
-    assert "task.obs_noise.ref_anchor_pos" in keys and "cat_tau" in keys
-    assert len(keys) == len(set(keys))
-
-
 @pytest.mark.parametrize(("pair", "words"), [
     ("ppo.lrr=1", "unknown setting 'ppo.lrr'; ppo has: clip_eps"),
     ("task.obs_noise.foo=1", "unknown setting 'task.obs_noise.foo'"),

@@ -323,7 +323,7 @@ def policy_file_from_run(run_dir: str | os.PathLike, log: Callable[[str], None] 
             "actor_norm": {"mean": vec, "std": vec},
             "iteration": jax.ShapeDtypeStruct((), np.int32)}
     found = restore_newest_step(
-        run_dir / "checkpoints", item, partial=True, log=log,
+        run_dir / "checkpoints", item, partial=True, numpy=True, log=log,
         valid=lambda t: all(np.all(np.isfinite(x)) for x in jax.tree.leaves(t["ppo"]["params"])))
     if found is None:
         raise FileNotFoundError(f"{run_dir}: no checkpoint to export")

@@ -121,19 +121,21 @@ def build_env(cfg: RunConfig, motions: tuple[str, ...] | None = None,
 
 
 def checkpoint_tree(state: TrainState) -> dict:
-    """The parts of the train state a checkpoint keeps (env states are re-sampled)."""
+    """The parts of the train state a checkpoint keeps (env states are re-sampled; the env's
+    parameters follow from the sampler and the run's hyperparameters)."""
     return {"ppo": state.ppo, "actor_norm": state.actor_norm, "critic_norm": state.critic_norm,
-            "sampler": state.sampler, "env_params": state.env_params, "cat": state.cat,
-            "key": state.key, "iteration": state.iteration}
+            "sampler": state.sampler, "cat": state.cat, "key": state.key,
+            "iteration": state.iteration}
 
 
 def restore_latest(ckpt_dir: Path, template: TrainState, log: Log = print,
                    set_aside: bool = False) -> TrainState | None:
     """The newest usable checkpoint in ``ckpt_dir`` (readable, finite parameters) merged into
     ``template`` (None if there is none; ``runs.restore_newest``)."""
+    # partial: checkpoints written before 2026-12-20 also hold the env's parameters
     restored = restore_newest(ckpt_dir, checkpoint_tree(template),
                               valid=lambda t: bool(params_finite(template.replace(**t))),
-                              log=log, set_aside=set_aside)
+                              log=log, set_aside=set_aside, partial=True)
     return None if restored is None else template.replace(**restored)
 
 

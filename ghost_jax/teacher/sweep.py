@@ -31,7 +31,7 @@ import orbax.checkpoint as ocp
 from rich.progress import track
 
 from ghost_jax import settings
-from ghost_jax.eval.mjx_eval import Evaluator
+from ghost_jax.eval.mjx_eval import Evaluator, eval_row
 from ghost_jax.runs import Log, params_finite, write_eval
 from ghost_jax.teacher import loop
 from ghost_jax.teacher.train import Teacher, TeacherHyper, TrainState, make_train
@@ -60,6 +60,8 @@ def parse_grid(pairs: Sequence[str]) -> dict[str, list[Any]]:
             values = None
         if not key or not isinstance(values, list) or not values:
             raise ValueError(f"--grid {pair!r}: expected KEY=[V1,V2,...] (a JSON list)")
+        if key in out:
+            raise ValueError(f"--grid {key}: given twice")
         out[key] = values
     return out
 
@@ -109,7 +111,7 @@ def make_sweep(teacher: Teacher) -> Sweep:
 
         return jax.tree.map(pick, loop.checkpoint_tree(new), good), finite
 
-    return Sweep(init=init, update=update, keep_good=jax.jit(keep_good))
+    return Sweep(init=init, update=update, keep_good=jax.jit(keep_good, donate_argnums=(0,)))
 
 
 def run_sweep(cfg: loop.RunConfig, axes: Mapping[str, Sequence[Any]], seeds: int, out: Path,
@@ -120,8 +122,9 @@ def run_sweep(cfg: loop.RunConfig, axes: Mapping[str, Sequence[Any]], seeds: int
     out = Path(out)
     if cfg.env.physics_impl != "jax" or cfg.devices != 1:
         raise ValueError("a sweep runs MJX-JAX on one device (--physics jax, --devices 1)")
-    if (out / "sweep.json").exists():
-        raise ValueError(f"{out}: already holds a sweep; choose another --out")
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+        raise ValueError(f"{out}: not empty (a sweep writes its members into a new or empty "
+                         "directory); choose another --out")
     loop.check_run_config(cfg)
     if seeds < 1:
         raise ValueError(f"--seeds must be >= 1, got {seeds}")
@@ -145,6 +148,8 @@ def run_sweep(cfg: loop.RunConfig, axes: Mapping[str, Sequence[Any]], seeds: int
         result = (None if evaluator is None
                   else evaluator((tree["ppo"].params, tree["actor_norm"])))
         kept = rows[i][:diverged_at[i]]  # the rows of the updates its kept state has seen
+        if kept and result is not None:  # its final evaluation, as a teacher run logs it
+            kept[-1] = {**kept[-1], **eval_row(result)}
         _write_member(run_dir, dataclasses.replace(cfg, hyper=hypers[i], seed=seed), tree,
                       kept, result)
         results.append({"run_dir": run_dir.name, "seed": seed, "overrides": combo,
@@ -170,6 +175,7 @@ def _train(sweep: Sweep, keys: jax.Array, stacked: TeacherHyper, env: Any,
     diverged_at: list[int | None] = [None] * num
     rows: list[list[dict[str, float]]] = [[] for _ in range(num)]
     for u in track(range(cfg.num_updates()), description=f"sweep of {num}"):
+        started = time.time()
         state, metrics = sweep.update(state, stacked, env)
         good, finite = sweep.keep_good(good, state)
         finite, metrics = np.asarray(finite), jax.device_get(metrics)
@@ -179,17 +185,21 @@ def _train(sweep: Sweep, keys: jax.Array, stacked: TeacherHyper, env: Any,
                 log(f"member {i}: parameters non-finite at update {u}; its last finite "
                     "state is kept")
         iteration = (u + 1) * cfg.teacher.iterations_per_update
+        now = time.time()
         for i in range(num):
-            rows[i].append(_row(metrics, i, iteration, cfg, time.time() - t0))
+            rows[i].append(_row(metrics, i, iteration, cfg, now - t0, now - started))
     return good, rows, diverged_at
 
 
-def _row(metrics: dict, i: int, iteration: int, cfg: loop.RunConfig, wall: float
-         ) -> dict[str, float]:
-    """Member ``i``'s metrics.csv row of one update (scalars averaged over its iterations)."""
+def _row(metrics: dict, i: int, iteration: int, cfg: loop.RunConfig, wall: float,
+         update_s: float) -> dict[str, float]:
+    """Member ``i``'s metrics.csv row of one update, with the columns of a teacher run's rows
+    (``RunLog.log_update``; scalars averaged over the update's iterations, ``steps_per_s``
+    the member's own env steps over the update's wall-clock, ``eval/*`` NaN)."""
     row = {k: float(np.mean(v[i])) for k, v in metrics.items() if np.ndim(v) == 2}
+    steps = cfg.teacher.iterations_per_update * cfg.teacher.steps_per_iteration
     row.update(iteration=iteration, env_steps=iteration * cfg.teacher.steps_per_iteration,
-               wall_s=wall, run_wall_s=wall)
+               wall_s=wall, run_wall_s=wall, steps_per_s=steps / update_s, **eval_row(None))
     return row
 
 

@@ -99,8 +99,7 @@ class TrainState:
     ppo: PPOTrainState
     actor_norm: NormState
     critic_norm: NormState
-    sampler: sampling.SamplerState
-    env_params: TrackingParams
+    sampler: sampling.SamplerState  # the start distribution follows from it (``env_params``)
     env_state: EnvState  # (N,) batched
     cat: cat_lib.CaTState
     key: jax.Array
@@ -115,6 +114,7 @@ class Teacher:
     update: Callable[..., tuple[TrainState, dict]]
     train: Callable[..., tuple[TrainState, dict]]
     policy: Callable[..., jax.Array]  # (params, actor_norm, obs (N, A_obs)) -> mean (N, A)
+    env_params: Callable[..., TrackingParams]  # (env, sampler, hyper) -> what the env reads
 
 
 def dmoe_groups(env: TrackingEnv) -> tuple[ConditionGroup, ...]:
@@ -142,11 +142,14 @@ def _normalize(norm: NormState, x: jax.Array, enabled: bool) -> jax.Array:
     return running_statistics.normalize(x, norm) if enabled else x
 
 
-def _start_distribution(env_params: TrackingParams, sampler: sampling.SamplerState,
-                        sp: sampling.SamplerParams) -> TrackingParams:
-    """``env_params`` with the start distribution the sampler gives: clips (C,), bins (C, K)."""
-    return env_params.replace(start_clip_probs=sampling.clip_probs(sampler, sp),
-                              start_bin_probs=sampling.start_probs(sampler, sp))
+def _env_params(num_bins: int, env: TrackingEnv, sampler: sampling.SamplerState,
+                hyper: TeacherHyper) -> TrackingParams:
+    """The env's traced parameters during training: ``hyper.task`` and the start distribution
+    the sampler gives (clips (C,), bins (C, K)). Derived, never stored: a checkpoint keeps the
+    sampler, the run's config keeps the hyperparameters."""
+    params = default_params(env.lib.num_clips, num_bins, hyper.task)
+    return params.replace(start_clip_probs=sampling.clip_probs(sampler, hyper.sampler),
+                          start_bin_probs=sampling.start_probs(sampler, hyper.sampler))
 
 
 def make_train(cfg: TeacherConfig, env: TrackingEnv) -> Teacher:
@@ -163,19 +166,21 @@ def make_train(cfg: TeacherConfig, env: TrackingEnv) -> Teacher:
     v_reset = jax.vmap(lambda e, k, p: e.reset(k, p), in_axes=(None, 0, None))
     v_step = jax.vmap(lambda e, s, a, p: e.step(s, a, p), in_axes=(None, 0, 0, None))
 
+    def env_params(env: TrackingEnv, sampler: sampling.SamplerState,
+                   hyper: TeacherHyper) -> TrackingParams:
+        return _env_params(cfg.num_bins, env, sampler, hyper)
+
     def init(key: jax.Array, hyper: TeacherHyper, env: TrackingEnv) -> TrainState:
         key_net, key_env, key_state = jax.random.split(key, 3)
         params = network.init(key_net)
         sampler = sampling.init_sampler(env.lib.clip_length, cfg.num_bins)
-        env_params = _start_distribution(
-            default_params(env.lib.num_clips, cfg.num_bins, hyper.task), sampler, hyper.sampler)
-        env_state = v_reset(env, jax.random.split(key_env, cfg.num_envs), env_params)
+        env_state = v_reset(env, jax.random.split(key_env, cfg.num_envs),
+                            env_params(env, sampler, hyper))
         state = TrainState(
             ppo=init_train_state(params, optimizer, hyper.ppo),
             actor_norm=running_statistics.init_state(jnp.zeros(env.actor_spec.size)),
             critic_norm=running_statistics.init_state(jnp.zeros(env.critic_spec.size)),
             sampler=sampler,
-            env_params=env_params,
             env_state=env_state,
             cat=cat_lib.init_cat(3),
             key=key_state,
@@ -193,6 +198,7 @@ def make_train(cfg: TeacherConfig, env: TrackingEnv) -> Teacher:
     def rollout(state: TrainState, hyper: TeacherHyper, env: TrackingEnv):
         """``rollout_steps`` env steps: (env_state, cat, Transition (T, N), metrics, ends, key)."""
         params = state.ppo.params
+        tracking_params = env_params(env, state.sampler, hyper)
         # Per-env steps so far, for the CaT schedule.
         steps_done = (state.iteration * cfg.rollout_steps).astype(jnp.float32)
 
@@ -201,7 +207,7 @@ def make_train(cfg: TeacherConfig, env: TrackingEnv) -> Teacher:
             obs = _normalize(state.actor_norm, env_state.obs.actor, norm_on)
             critic_obs = _normalize(state.critic_norm, env_state.obs.critic, norm_on)
             out = act(network, params, key, obs)
-            nxt = v_step(env, env_state, out.action, state.env_params)
+            nxt = v_step(env, env_state, out.action, tracking_params)
             final = _normalize(state.critic_norm, nxt.final_critic_obs, norm_on)
             reward, soft_done = nxt.reward, jnp.zeros_like(nxt.reward)
             if cfg.cat:
@@ -259,10 +265,8 @@ def make_train(cfg: TeacherConfig, env: TrackingEnv) -> Teacher:
         sampler = sampling.update(state.sampler, ends["clip"].reshape(-1), bins.reshape(-1),
                                   (ends["termination"] > 0).reshape(-1), hyper.sampler,
                                   ended=ended.reshape(-1))
-        env_params = _start_distribution(state.env_params, sampler, hyper.sampler).replace(
-            task=hyper.task)  # the hyperparameters, not the checkpoint, say what the task is
-        new_state = TrainState(ppo_state, actor_norm, critic_norm, sampler, env_params,
-                               env_state, cat_state, key, state.iteration + 1)
+        new_state = TrainState(ppo_state, actor_norm, critic_norm, sampler, env_state,
+                               cat_state, key, state.iteration + 1)
         metrics = _iteration_metrics(env_metrics, ends, sgd_metrics, sampler, traj)
         if cfg.cat:
             metrics["cat/mean_delta"] = jnp.mean(traj.soft_done)
@@ -278,7 +282,7 @@ def make_train(cfg: TeacherConfig, env: TrackingEnv) -> Teacher:
         return jax.lax.scan(lambda s, _: update(s, hyper, env), state, None, length=num_updates)
 
     return Teacher(cfg=dataclasses.replace(cfg, network=net_cfg), network=network, init=init,
-                   update=update, train=train, policy=policy)
+                   update=update, train=train, policy=policy, env_params=env_params)
 
 
 def _iteration_metrics(env_metrics: dict, ends: dict, sgd_metrics: dict,

@@ -122,7 +122,7 @@ def test_sweep_members_are_runs(tmp_path, tiny_teacher_run):
     assert "resumed from iteration 1" in notes and int(resumed.iteration) == 2
     rows = list(csv.DictReader((run / "metrics.csv").open()))
     assert [int(float(r["iteration"])) for r in rows] == [1, 2]
-    with pytest.raises(ValueError, match="already holds a sweep"):
+    with pytest.raises(ValueError, match="not empty"):  # checked before anything compiles
         run_sweep(cfg, {"ppo.lr": [1e-3]}, seeds=1, out=tmp_path / "sweep")
 
 
@@ -141,6 +141,32 @@ def test_run_config_round_trips(tiny_teacher_run):
     assert loop.run_config_from_dict(saved) == tuned
     del saved["hyper"]
     assert loop.run_config_from_dict(saved) == cfg
+
+
+def test_checkpoints_of_the_older_layout_load(tmp_path):
+    """Checkpoints written before 2026-12-20 also hold the env's parameters (flat reward,
+    termination, ... groups): a resume or an eval reads the parts the run keeps now."""
+    import chex
+    import jax
+    import jax.numpy as jnp
+    import orbax.checkpoint as ocp
+
+    from ghost_jax.teacher.train import TeacherHyper, make_train
+    from ghost_jax.testing import ProbeEnv, probe_teacher_config
+
+    env = ProbeEnv.create(jnp.array([0.1]))
+    teacher = make_train(probe_teacher_config(), env)
+    state = jax.jit(teacher.init)(jax.random.PRNGKey(0), TeacherHyper(), env)
+    old = {**loop.checkpoint_tree(state.replace(iteration=jnp.int32(7))),
+           "env_params": {"start_clip_probs": jnp.ones(1), "start_bin_probs": jnp.ones((1, 1)),
+                          "reward": {"body_pos_sigma": jnp.float32(0.3)}}}
+    ckpt = (tmp_path / "checkpoints").resolve()
+    with ocp.CheckpointManager(ckpt) as mgr:
+        mgr.save(7, args=ocp.args.StandardSave(old))
+        mgr.wait_until_finished()
+    restored = loop.restore_latest(ckpt, state)
+    assert int(restored.iteration) == 7
+    chex.assert_trees_all_equal(restored.ppo.params, state.ppo.params)
 
 
 def test_nonfinite_params_are_detected():
