@@ -40,7 +40,8 @@ class TrainTeacher:
     hyper: tuple[str, ...] = ()
     """Traced hyperparameters as KEY=VALUE (JSON values), saved in config.json, e.g.
     ppo.lr=3e-4 ppo.entropy_coef=0.01 task.reward.body_pos_sigma=0.25
-    task.randomization.friction=[0.5,1.2] (keys: README, "Hyperparameters and sweeps")."""
+    task.randomization.friction=[0.5,1.2]; an unknown key is refused with the keys beside it
+    (README: "Hyperparameters and sweeps")."""
     devices: int = 1
     """Data-parallel over this many local devices (envs split, parameters replicated)."""
     cat: bool = False
