@@ -28,6 +28,19 @@ def run_wall(row: Mapping[str, Any]) -> float:
     return float(row.get("run_wall_s") or row.get("wall_s") or 0.0)
 
 
+def update_row(metrics: Mapping[str, Any], *, iteration: int, steps_per_iteration: int,
+               iterations: int, update_s: float, wall_s: float, run_wall_s: float
+               ) -> dict[str, float]:
+    """One update's metrics.csv row: each (iterations,) array of ``metrics`` averaged (other
+    shapes, e.g. per-clip, left out), then iteration, env_steps, wall_s, run_wall_s and
+    steps_per_s (``iterations * steps_per_iteration`` over ``update_s``)."""
+    row = {k: float(np.mean(np.asarray(v))) for k, v in metrics.items()
+           if np.asarray(v).ndim == 1}
+    row.update(iteration=iteration, env_steps=iteration * steps_per_iteration, wall_s=wall_s,
+               run_wall_s=run_wall_s, steps_per_s=iterations * steps_per_iteration / update_s)
+    return row
+
+
 def _rows_up_to(csv_path: Path, iteration: int | None) -> tuple[list[dict], int]:
     """The rows of ``metrics.csv`` up to ``iteration`` (all when None) and how many came after
     it; the file is rewritten without those (a resume drops what the lost updates logged)."""
@@ -135,23 +148,19 @@ class RunLog:
                    iterations: int, started: float, finished: float | None = None,
                    shown: tuple[tuple[str, str, str], ...],
                    extra: dict[str, float] | None = None) -> dict[str, float]:
-        """Write one compiled update's row and return it.
+        """Write one compiled update's row (``update_row``) and return it.
 
-        ``metrics`` holds (iterations,) arrays (other shapes, e.g. per-clip, are left out) and
-        is averaged; the row adds iteration, env_steps, wall_s (this call's seconds, what the
-        budget counts), run_wall_s (the run's seconds over all its calls: the x axis of a
-        learning curve that spans resumes), steps_per_s (this update's ``iterations *
-        steps_per_iteration`` over ``finished - started``, ``finished`` defaulting to now) and
-        the ``extra`` scalars. ``shown``: (label, key, format) triples
-        for the progress bar after steps/s (NaN values are left off).
+        wall_s is this call's seconds (what the budget counts), run_wall_s the run's seconds
+        over all its calls (the x axis of a learning curve that spans resumes), steps_per_s
+        over ``finished - started`` (``finished`` defaulting to now); the ``extra`` scalars
+        are added. ``shown``: (label, key, format) triples for the progress bar after steps/s
+        (NaN values are left off).
         """
-        row = {k: float(np.mean(np.asarray(v))) for k, v in metrics.items()
-               if np.asarray(v).ndim == 1}
         now = time.time()
         finished = now if finished is None else finished
-        row.update(iteration=iteration, env_steps=iteration * steps_per_iteration,
-                   wall_s=now - self.t0, run_wall_s=self.wall_before + now - self.t0,
-                   steps_per_s=iterations * steps_per_iteration / (finished - started))
+        row = update_row(metrics, iteration=iteration, steps_per_iteration=steps_per_iteration,
+                         iterations=iterations, update_s=finished - started,
+                         wall_s=now - self.t0, run_wall_s=self.wall_before + now - self.t0)
         row.update(extra or {})
         info = "  ".join([f"{row['steps_per_s']:,.0f} steps/s",
                           *(f"{label} {row[key]:{fmt}}" for label, key, fmt in shown

@@ -19,14 +19,9 @@ from typing import Any, TypeVar
 T = TypeVar("T")
 
 
-def to_dict(obj: Any) -> dict[str, Any]:
-    """``obj`` (a dataclass) as nested dicts of JSON types (tuples become lists)."""
-    return json.loads(json.dumps(dataclasses.asdict(obj)))
-
-
 def from_dict(template: T, values: Mapping[str, Any], where: str = "") -> T:
-    """``template`` with the settings of ``values`` (nested as ``to_dict`` writes them); keys
-    that ``values`` leaves out keep the template's value."""
+    """``template`` with the settings of ``values`` (nested as ``dataclasses.asdict`` writes
+    them, tuples as lists); keys that ``values`` leaves out keep the template's value."""
     children = _children(template)
     if children is None or not isinstance(values, Mapping):
         raise ValueError(f"{where or 'settings'}: expected a mapping of "
@@ -47,28 +42,39 @@ def from_dict(template: T, values: Mapping[str, Any], where: str = "") -> T:
 
 def with_overrides(template: T, pairs: Sequence[str]) -> T:
     """``template`` with ``KEY=VALUE`` overrides applied (see the module docstring)."""
-    return from_dict(template, parse_overrides(pairs))
+    return from_dict(template, nest(parse_pairs(pairs)))
 
 
-def parse_overrides(pairs: Sequence[str]) -> dict[str, Any]:
-    """``["ppo.lr=3e-4", "task.reward.body_pos_sigma=0.25"]`` as the nested dict
-    ``{"ppo": {"lr": 3e-4}, "task": {"reward": {"body_pos_sigma": 0.25}}}``."""
-    nested: dict[str, Any] = {}
+def parse_pairs(pairs: Sequence[str], form: str = "KEY=VALUE") -> dict[str, Any]:
+    """``["ppo.lr=3e-4", ...]`` as ``{"ppo.lr": 3e-4, ...}`` (values parsed as JSON; a key
+    given twice is refused). ``form`` names the expected shape in the errors."""
+    out: dict[str, Any] = {}
     for pair in pairs:
         key, sep, text = pair.partition("=")
         if not sep or not key:
-            raise ValueError(f"override {pair!r} is not KEY=VALUE")
+            raise ValueError(f"{pair!r} is not {form}")
         try:
             value = json.loads(text)
         except json.JSONDecodeError:
-            raise ValueError(f"override {pair!r}: the value is not JSON (a number, a list "
-                             "[a, b], true or false)") from None
+            raise ValueError(f"{pair!r}: the value is not JSON (a number, a list [a, b], true "
+                             "or false)") from None
+        if key in out:
+            raise ValueError(f"{key}: given twice")
+        out[key] = value
+    return out
+
+
+def nest(dotted: Mapping[str, Any]) -> dict[str, Any]:
+    """``{"ppo.lr": 3e-4, "task.reward.body_pos_sigma": 0.25}`` as the nested dict
+    ``{"ppo": {"lr": 3e-4}, "task": {"reward": {"body_pos_sigma": 0.25}}}``."""
+    nested: dict[str, Any] = {}
+    for key, value in dotted.items():
         *parents, leaf = key.split(".")
         node = nested
         for part in parents:
             node = node.setdefault(part, {})
             if not isinstance(node, dict):
-                raise ValueError(f"override {pair!r} conflicts with an earlier one")
+                raise ValueError(f"{key} conflicts with {part} set as a value")
         node[leaf] = value
     return nested
 

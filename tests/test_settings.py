@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
+import json
+
 import pytest
 
 from ghost_jax import settings
@@ -21,7 +24,8 @@ def test_overrides_reach_nested_leaves_and_round_trip():
     assert h.sampler.horizon == 3 and h.sampler.relative_floor is True
     # untouched settings keep their defaults; the dict form rebuilds the same hyperparameters
     assert h.ppo.clip_eps == TeacherHyper().ppo.clip_eps
-    assert settings.from_dict(TeacherHyper(), settings.to_dict(h)) == h
+    saved = json.loads(json.dumps(dataclasses.asdict(h)))  # as config.json holds it
+    assert settings.from_dict(TeacherHyper(), saved) == h
 
 
 @pytest.mark.parametrize(("pair", "words"), [

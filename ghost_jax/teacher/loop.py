@@ -216,7 +216,7 @@ def train(cfg: RunConfig, run_dir: Path, resume: bool = False, log: Log = print)
     total = cfg.num_updates()
     evaluator, result = None, None
     if cfg.eval_every is not None:
-        evaluator = Evaluator(env, lambda p, obs: teacher.policy(p[0], p[1], obs))
+        evaluator = teacher_evaluator(env, teacher)
     options = ocp.CheckpointManagerOptions(max_to_keep=cfg.keep)
     with ocp.CheckpointManager(ckpt_dir, options=options) as mgr, RunLog(
             run_dir, "teacher", total, first, resume, checkpoint_every=cfg.checkpoint_every,
@@ -261,6 +261,12 @@ def train(cfg: RunConfig, run_dir: Path, resume: bool = False, log: Log = print)
         iteration = int(state.iteration)
         write_eval(run_dir, result, iteration, iteration * cfg.teacher.steps_per_iteration)
     return state
+
+
+def teacher_evaluator(env: TrackingEnv, teacher: Teacher) -> Evaluator:
+    """MJX evaluation of every clip of ``env`` by the teacher's deterministic policy, called
+    with (network params, actor normaliser)."""
+    return Evaluator(env, lambda p, obs: teacher.policy(p[0], p[1], obs))
 
 
 def _policy_params(state: TrainState) -> tuple:

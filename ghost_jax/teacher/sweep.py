@@ -31,7 +31,8 @@ import orbax.checkpoint as ocp
 from rich.progress import track
 
 from ghost_jax import settings
-from ghost_jax.eval.mjx_eval import Evaluator, eval_row
+from ghost_jax.eval.mjx_eval import eval_row
+from ghost_jax.run_log import update_row
 from ghost_jax.runs import Log, params_finite, write_eval
 from ghost_jax.teacher import loop
 from ghost_jax.teacher.train import Teacher, TeacherHyper, TrainState, make_train
@@ -51,24 +52,17 @@ def grid(axes: Mapping[str, Sequence[Any]]) -> list[dict[str, Any]]:
 
 def parse_grid(pairs: Sequence[str]) -> dict[str, list[Any]]:
     """``["ppo.lr=[1e-3,3e-4]", ...]``: each value a JSON list of candidates."""
-    out = {}
-    for pair in pairs:
-        key, sep, text = pair.partition("=")
-        try:
-            values = json.loads(text) if sep else None
-        except json.JSONDecodeError:
-            values = None
-        if not key or not isinstance(values, list) or not values:
-            raise ValueError(f"--grid {pair!r}: expected KEY=[V1,V2,...] (a JSON list)")
-        if key in out:
-            raise ValueError(f"--grid {key}: given twice")
-        out[key] = values
-    return out
+    form = "KEY=[V1,V2,...] (a JSON list)"
+    axes = settings.parse_pairs(pairs, form)
+    for key, values in axes.items():
+        if not isinstance(values, list) or not values:
+            raise ValueError(f"--grid {key}: expected {form}")
+    return axes
 
 
 def member_hyper(base: TeacherHyper, combo: Mapping[str, Any]) -> TeacherHyper:
     """``base`` with the dotted settings of one grid ``combo``."""
-    return settings.with_overrides(base, [f"{k}={json.dumps(v)}" for k, v in combo.items()])
+    return settings.from_dict(base, settings.nest(combo))
 
 
 def stack(trees: Sequence[T]) -> T:
@@ -139,8 +133,7 @@ def run_sweep(cfg: loop.RunConfig, axes: Mapping[str, Sequence[Any]], seeds: int
     t0 = time.time()
     good, rows, diverged_at = _train(sweep, keys, stacked, env, cfg, log)
     train_wall = time.time() - t0
-    evaluator = (Evaluator(env, lambda p, obs: teacher.policy(p[0], p[1], obs)) if evaluate
-                 else None)
+    evaluator = loop.teacher_evaluator(env, teacher) if evaluate else None
     results = []
     for i, (combo, seed) in enumerate(members):
         run_dir = out / f"member_{i:03d}"
@@ -193,14 +186,13 @@ def _train(sweep: Sweep, keys: jax.Array, stacked: TeacherHyper, env: Any,
 
 def _row(metrics: dict, i: int, iteration: int, cfg: loop.RunConfig, wall: float,
          update_s: float) -> dict[str, float]:
-    """Member ``i``'s metrics.csv row of one update, with the columns of a teacher run's rows
-    (``RunLog.log_update``; scalars averaged over the update's iterations, ``steps_per_s``
-    the member's own env steps over the update's wall-clock, ``eval/*`` NaN)."""
-    row = {k: float(np.mean(v[i])) for k, v in metrics.items() if np.ndim(v) == 2}
-    steps = cfg.teacher.iterations_per_update * cfg.teacher.steps_per_iteration
-    row.update(iteration=iteration, env_steps=iteration * cfg.teacher.steps_per_iteration,
-               wall_s=wall, run_wall_s=wall, steps_per_s=steps / update_s, **eval_row(None))
-    return row
+    """Member ``i``'s metrics.csv row of one update, with a teacher run's columns (``eval/*``
+    NaN; ``steps_per_s`` the member's own env steps over the update's wall-clock)."""
+    row = update_row({k: v[i] for k, v in metrics.items()}, iteration=iteration,
+                     steps_per_iteration=cfg.teacher.steps_per_iteration,
+                     iterations=cfg.teacher.iterations_per_update, update_s=update_s,
+                     wall_s=wall, run_wall_s=wall)
+    return {**row, **eval_row(None)}
 
 
 def _write_member(run_dir: Path, cfg: loop.RunConfig, tree: dict,

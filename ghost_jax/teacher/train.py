@@ -23,7 +23,7 @@ from brax.training.acme import running_statistics
 from flax import struct
 
 from ghost_jax import runs
-from ghost_jax.envs.config import TaskParams, TrackingParams, default_params
+from ghost_jax.envs.config import TaskParams, TrackingParams
 from ghost_jax.envs.state import EnvState
 from ghost_jax.envs.tracking import TrackingEnv
 from ghost_jax.nets.actor_critic import ActorCritic, NetworkConfig, act, make_actor_critic
@@ -142,16 +142,6 @@ def _normalize(norm: NormState, x: jax.Array, enabled: bool) -> jax.Array:
     return running_statistics.normalize(x, norm) if enabled else x
 
 
-def _env_params(num_bins: int, env: TrackingEnv, sampler: sampling.SamplerState,
-                hyper: TeacherHyper) -> TrackingParams:
-    """The env's traced parameters during training: ``hyper.task`` and the start distribution
-    the sampler gives (clips (C,), bins (C, K)). Derived, never stored: a checkpoint keeps the
-    sampler, the run's config keeps the hyperparameters."""
-    params = default_params(env.lib.num_clips, num_bins, hyper.task)
-    return params.replace(start_clip_probs=sampling.clip_probs(sampler, hyper.sampler),
-                          start_bin_probs=sampling.start_probs(sampler, hyper.sampler))
-
-
 def make_train(cfg: TeacherConfig, env: TrackingEnv) -> Teacher:
     """Build the teacher's pure training functions for ``env`` (see module docstring)."""
     if cfg.num_envs % cfg.num_minibatches:
@@ -168,7 +158,12 @@ def make_train(cfg: TeacherConfig, env: TrackingEnv) -> Teacher:
 
     def env_params(env: TrackingEnv, sampler: sampling.SamplerState,
                    hyper: TeacherHyper) -> TrackingParams:
-        return _env_params(cfg.num_bins, env, sampler, hyper)
+        """The env's traced parameters in training: ``hyper.task`` and the start distribution
+        the sampler gives (clips (C,), bins (C, K)). Derived, never stored: a checkpoint keeps
+        the sampler, the run's config the hyperparameters."""
+        return TrackingParams(start_clip_probs=sampling.clip_probs(sampler, hyper.sampler),
+                              start_bin_probs=sampling.start_probs(sampler, hyper.sampler),
+                              task=hyper.task)
 
     def init(key: jax.Array, hyper: TeacherHyper, env: TrackingEnv) -> TrainState:
         key_net, key_env, key_state = jax.random.split(key, 3)
