@@ -10,7 +10,7 @@
 # experiments/results/ (the JSON is rewritten after every measurement, so a cut run keeps what
 # it measured). Stages: ours and playground at 1024 compiled and timed alone (their compile
 # times are the uncontended ones); then both envs at 4096 and 8192 compiled at once in 8
-# threads and timed one by one; then the same for the extras at 8192 (the five raw-physics
+# threads and timed one by one; then the same for the extras at 8192 (the raw-physics
 # variants of experiments/raw_physics.py, ours with XLA autotuning off).
 # BENCH_TIME_BUDGET (s, default 300): no compile stage starts after it;
 # BENCH_TIMEOUT (s, default 540) kills the benchmark, keeping the call under the 10 min cap.

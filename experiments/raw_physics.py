@@ -10,6 +10,9 @@ Variants (``VARIANTS``):
 * ``raw_ours``: our scene as shipped (``robots/g1/scene.xml``).
 * ``raw_ours_pg_solver``: ours with Playground's solver budget (Newton 3 iterations,
   5 line-search iterations) instead of ours (4 / 8).
+* ``raw_ours_4x4``: ours with 4 line-search iterations, as accurate in MJX as 8
+  (``experiments/solver_budget.py``), to time what the shorter line search saves.
+* ``raw_ours_6x3``: ours with 6 / 3, the more accurate budget of ``solver_budget.py``.
 * ``raw_ours_pg_contacts``: ours with Playground's solver budget and a contact set like
   Playground's (the 8 sole spheres on the floor, foot-foot and hand-thigh pairs; no fall
   pairs, no other self pairs).
@@ -34,10 +37,13 @@ from flax import struct
 from ghost_jax.envs.physics import make_physics, mjx, physics_step
 
 VARIANTS = ("raw_ours", "raw_ours_pg_solver", "raw_ours_pg_contacts", "raw_ours_lean",
-            "raw_playground")
+            "raw_ours_4x4", "raw_ours_6x3", "raw_playground")
 WARP_VARIANTS = ("raw_ours_warp", "raw_playground_warp")
 WARP_CONTACT_SLACK = 1.5
 _PG_LIKE_CONTACTS = ("raw_ours_pg_contacts", "raw_ours_lean")
+# (Newton iterations, line-search iterations) of the variants that change our solver budget
+_BUDGETS = {"raw_ours_pg_solver": (3, 5), "raw_ours_pg_contacts": (3, 5), "raw_ours_lean": (3, 5),
+            "raw_ours_4x4": (4, 4), "raw_ours_6x3": (6, 3)}
 
 # Pairs of our scene kept in the Playground-like contact set (besides the sole spheres).
 _PG_LIKE_SELF_PAIRS = ("feet_cross", "left_hand_thigh", "right_hand_thigh")
@@ -66,8 +72,8 @@ def our_model(variant: str) -> tuple[mujoco.MjModel, float, int]:
             if not (sole or pair.name in _PG_LIKE_SELF_PAIRS):
                 mj_spec.delete(pair)
         model = mj_spec.compile()
-    if variant in ("raw_ours_pg_solver", *_PG_LIKE_CONTACTS):
-        model.opt.iterations, model.opt.ls_iterations = 3, 5
+    if variant in _BUDGETS:
+        model.opt.iterations, model.opt.ls_iterations = _BUDGETS[variant]
     if variant == "raw_ours_lean":
         model.opt.integrator = mujoco.mjtIntegrator.mjINT_EULER
     substeps = round(0.02 / model.opt.timestep)
