@@ -101,14 +101,12 @@ def mujoco_step(model: mujoco.MjModel, states: dict[str, np.ndarray], substeps: 
 
 
 def mjx_stepper(substeps: int) -> Any:
-    """jit(vmap) of one control step of MJX physics, model and data as arguments."""
-    from ghost_jax.envs.physics import mjx
+    """jit(vmap) of one control step of MJX physics (each state's ctrl held), model and data
+    as arguments."""
+    from ghost_jax.envs.physics import physics_step
 
     def one(model: Any, data: Any) -> Any:
-        def body(d: Any, _: None) -> tuple[Any, None]:
-            return mjx.step(model, d), None
-
-        return jax.lax.scan(body, data, None, length=substeps)[0]
+        return physics_step(model, data, data.ctrl, substeps)
 
     return jax.jit(jax.vmap(one, in_axes=(None, 0)))
 
