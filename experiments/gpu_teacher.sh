@@ -4,6 +4,9 @@
 # Carry [".whl", ".data"]; .data/ holds the clips (copied from ../shared/data, never committed).
 #   MOTIONS  clip files, word-split and globbed (default: one short dance clip); all 47 clips:
 #            MOTIONS='.data/g1_moves/*/*.csv.gz' (folders with an fps.txt of 60)
+#   SPLIT    a shipped split (ghost_jax/data/splits/NAME.json, e.g. g1_moves): train on its
+#            training clips under .data/NAME/ (instead of MOTIONS) and evaluate the held-out
+#            ones in MJX after training (${NAME}_heldout.json, and "heldout" in $NAME.json)
 #   NETWORK  mlp | moe | dmoe;  NAME  the run and its record (default teacher_single_clip)
 #   MINUTES  the training budget, compile included;  NUM_ENVS, ITERS_PER_UPDATE
 #   EVAL_EVERY  updates between MJX evaluations of every clip (the success-vs-time curve)
@@ -19,6 +22,14 @@ case "${TEACHER_FLAGS:-}" in *"--physics warp"*) source experiments/warp_parts.s
 OUT="${OUT:-$PWD/experiments/results}"
 # shellcheck disable=SC2206  # word-splitting and globbing are the point
 MOTIONS=(${MOTIONS:-.data/J_ShortDance16_JazzWalk.csv.gz})
+HELDOUT=()
+if [ -n "${SPLIT:-}" ]; then
+  split_part() { python3 -c "import sys; from ghost_jax.motion.splits import load_split, split_paths
+print('\n'.join(map(str, split_paths(load_split(sys.argv[1]), '.data/' + sys.argv[1], sys.argv[2]))))" "$SPLIT" "$1"; }
+  mapfile -t MOTIONS < <(split_part train) && mapfile -t HELDOUT < <(split_part heldout)
+  [ "${#MOTIONS[@]}" -gt 0 ] && [ "${#HELDOUT[@]}" -gt 0 ] || { echo "split $SPLIT: no clips under .data/$SPLIT"; exit 1; }
+  echo "split $SPLIT: ${#MOTIONS[@]} training clips, ${#HELDOUT[@]} held out"
+fi
 MINUTES="${MINUTES:-7}"
 NAME="${NAME:-teacher_single_clip}"
 if [ "$NAME" = teacher_single_clip ]; then S2S=sim2sim ARCHIVE=teacher_run.tgz
@@ -41,6 +52,11 @@ cp "$RUN/metrics.csv" "$RUN/eval.json" "$OUT/" 2>/dev/null
 # Sim-to-sim: export, evaluate the policy file in CPU MuJoCo on the same clips (SIM2SIM=0
 # skips the MuJoCo part, e.g. in the first call of a run that continues: one CPU core plays
 # the clips one after another).
+rm -f "$RUN/heldout_eval.json"
+if [ "${#HELDOUT[@]}" -gt 0 ]; then  # clips the teacher never trained on, same MJX evaluator
+  python3 -m ghost_jax.cli.main eval "$RUN" --motions "${HELDOUT[@]}" --json > "$RUN/heldout_eval.json" \
+    2> >(grep -v "Failed to import" | tail -3 >&2) && cp "$RUN/heldout_eval.json" "$OUT/${NAME}_heldout.json"
+fi
 python3 -m ghost_jax.cli.main export "$RUN" "$OUT/policy.npz" 2>&1 | grep -v "Failed to import" | tail -2
 rm -f "$RUN/mujoco_eval.json"
 if [ "${SIM2SIM:-1}" != 0 ]; then
@@ -76,6 +92,8 @@ rec = {
     "success": ev["overall"]["success"], "e_mpjpe": ev["overall"]["e_mpjpe"],
     "e_mpkpe": ev["overall"]["e_mpkpe"], "per_category": ev.get("per_category"),
     "clips": ev["clips"],
+    "heldout": (json.load(open(f"{run}/heldout_eval.json"))
+                if os.path.isfile(f"{run}/heldout_eval.json") else None),
     "curve": [{k: num(r.get(k)) for k in ("wall_s", "run_wall_s", "env_steps",
                                            "episode/failure_rate", "train/reward",
                                            "env/error/mpkpe", "eval/success", "eval/e_mpjpe",
