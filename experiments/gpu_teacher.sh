@@ -49,14 +49,18 @@ elif [ -f ".data/$ARCHIVE" ]; then tar xzf ".data/$ARCHIVE" && cmd+=(--resume); 
 echo "${cmd[*]}"
 "${cmd[@]}" 2>&1 | grep -v "Failed to import" | tail -20
 cp "$RUN/metrics.csv" "$RUN/eval.json" "$OUT/" 2>/dev/null
-# Sim-to-sim: export, evaluate the policy file in CPU MuJoCo on the same clips (SIM2SIM=0
-# skips the MuJoCo part, e.g. in the first call of a run that continues: one CPU core plays
-# the clips one after another).
+# The run (config, metrics, newest checkpoint) comes back as one file, to resume or distil from;
+# packed first, so that a call cut short by its time limit in the evaluations below keeps it.
+latest=$(ls -d "$RUN"/checkpoints/[0-9]* 2>/dev/null | sort -V | tail -1)
+tar czf "$OUT/$ARCHIVE" "$RUN/config.json" "$RUN/metrics.csv" "$RUN/eval.json" "$latest"
 rm -f "$RUN/heldout_eval.json"
 if [ "${#HELDOUT[@]}" -gt 0 ]; then  # clips the teacher never trained on, same MJX evaluator
   python3 -m ghost_jax.cli.main eval "$RUN" --motions "${HELDOUT[@]}" --json > "$RUN/heldout_eval.json" \
     2> >(grep -v "Failed to import" | tail -3 >&2) && cp "$RUN/heldout_eval.json" "$OUT/${NAME}_heldout.json"
 fi
+# Sim-to-sim: export, evaluate the policy file in CPU MuJoCo on the same clips (SIM2SIM=0
+# skips the MuJoCo part, e.g. in the first call of a run that continues: one CPU core plays
+# the clips one after another).
 python3 -m ghost_jax.cli.main export "$RUN" "$OUT/policy.npz" 2>&1 | grep -v "Failed to import" | tail -2
 rm -f "$RUN/mujoco_eval.json"
 if [ "${SIM2SIM:-1}" != 0 ]; then
@@ -64,9 +68,6 @@ if [ "${SIM2SIM:-1}" != 0 ]; then
     --out "$RUN/sim2sim" > "$RUN/mujoco_eval.json" 2>"$RUN/mujoco_eval.err"; tail -3 "$RUN/mujoco_eval.err"
   cp "$RUN/sim2sim/sim2sim.png" "$OUT/" 2>/dev/null
 fi
-# The run (config, metrics, newest checkpoint) comes back as one file, to resume or distil from.
-latest=$(ls -d "$RUN"/checkpoints/[0-9]* 2>/dev/null | sort -V | tail -1)
-tar czf "$OUT/$ARCHIVE" "$RUN/config.json" "$RUN/metrics.csv" "$RUN/eval.json" "$latest"
 python3 - "$RUN" "$OUT" "$NAME" "$S2S" "${cmd[*]}" <<'PY'
 import csv, datetime, json, os, sys
 run, out, name, s2s_name, command = sys.argv[1:]
