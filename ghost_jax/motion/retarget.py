@@ -1,0 +1,265 @@
+"""Human motion -> robot clip: keypoint targets, IK (:mod:`ghost_jax.motion.ik`), a ground pass,
+and the quality figures of the result.
+
+1. The human joints named by a joint map (keypoint -> source joint) are taken to the world (z up,
+   x forward, from the rest pose: :func:`~ghost_jax.motion.skeleton.world_axes`) and scaled by
+   the robot's leg length over the human's (hip -> knee -> ankle in both rest poses).
+2. Orientation targets (pelvis, feet) are the human joint's rotation from its rest pose applied
+   to the robot body's rest orientation (both rest poses face +x).
+3. Bounded LM IK per frame, warm-started, with a velocity regulariser.
+4. Ground pass: a foot is in contact when its lowest point is within ``contact_height`` of the
+   clip's lowest foot point and moves slower than ``contact_speed``; the root height is shifted so
+   the lowest contacting foot point lies on the floor, the shift is interpolated between contact
+   frames, and no frame leaves a foot point under the floor.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+
+import mujoco
+import numpy as np
+
+from ghost_jax.motion.clip import MotionClip, MotionFormatError
+from ghost_jax.motion.ik import IKConfig, Keypoint, KeypointIK
+from ghost_jax.motion.kinematics import finite_difference
+from ghost_jax.motion.skeleton import HumanMotion, quat_to_matrix, rest_positions, world_axes
+from ghost_jax.motion.validate import JOINT_LIMIT_TOL, checked_clip
+from ghost_jax.robots.spec import FREE_JOINT_QPOS, RobotSpec
+
+REQUIRED = ("pelvis", "left_hip", "left_knee", "left_ankle", "right_hip", "right_knee",
+            "right_ankle", "neck")
+LEG = (("left_hip", "left_knee", "left_ankle"), ("right_hip", "right_knee", "right_ankle"))
+
+
+@dataclasses.dataclass(frozen=True)
+class RetargetConfig:
+    """Retargeting settings (see the module docstring).
+
+    Attributes:
+      scale: human -> robot length factor; None = leg length ratio.
+      contact_height: m above the clip's lowest foot point that still counts as contact.
+      contact_speed: m/s, horizontal foot speed below which a low foot is in contact.
+      ground: run the ground pass.
+      ik: solver settings.
+    """
+
+    scale: float | None = None
+    contact_height: float = 0.03
+    contact_speed: float = 0.5
+    ground: bool = True
+    ik: IKConfig = IKConfig()
+
+
+def robot_keypoints(spec: RobotSpec) -> tuple[Keypoint, ...]:
+    """The G1's keypoints. ``pelvis`` is the midpoint of the hips (where human skeletons put the
+    root) and ``neck`` the midpoint of the shoulder joints, both read off the rest pose."""
+    if spec.name != "g1":
+        raise MotionFormatError(f"no keypoint map for robot '{spec.name}' (only g1)")
+    model = spec.mj_model()
+    rest = _rest_data(model)
+
+    def local(body: str, a: str, b: str) -> tuple[float, float, float]:
+        mid = 0.5 * (rest.body(a).xpos + rest.body(b).xpos)
+        return tuple(rest.body(body).xmat.reshape(3, 3).T @ (mid - rest.body(body).xpos))
+
+    pelvis = local("pelvis", "left_hip_roll_link", "right_hip_roll_link")
+    neck = local("torso_link", "left_shoulder_pitch_link", "right_shoulder_pitch_link")
+    kp = [Keypoint("pelvis", "pelvis", pelvis, 4.0, 1.0),
+          Keypoint("chest", "torso_link", weight=1.0), Keypoint("neck", "torso_link", neck, 1.0)]
+    for side in ("left", "right"):
+        kp += [
+            Keypoint(f"{side}_hip", f"{side}_hip_roll_link", weight=2.0),
+            Keypoint(f"{side}_knee", f"{side}_knee_link", weight=2.0),
+            Keypoint(f"{side}_ankle", f"{side}_ankle_roll_link", weight=4.0, rot_weight=0.5),
+            Keypoint(f"{side}_toe", f"{side}_ankle_roll_link", (0.12, 0.0, -0.029), 1.0),
+            Keypoint(f"{side}_shoulder", f"{side}_shoulder_roll_link", weight=1.0),
+            Keypoint(f"{side}_elbow", f"{side}_elbow_link", weight=1.0),
+            Keypoint(f"{side}_wrist", f"{side}_wrist_yaw_link", weight=2.0),
+        ]
+    return tuple(kp)
+
+
+def _rest_data(model: mujoco.MjModel) -> mujoco.MjData:
+    data = mujoco.MjData(model)
+    data.qpos[:] = 0.0
+    data.qpos[3] = 1.0
+    mujoco.mj_kinematics(model, data)
+    return data
+
+
+@dataclasses.dataclass(frozen=True)
+class Targets:
+    """Keypoint targets of one clip: K keypoints over T frames.
+
+    Attributes:
+      keypoints: (K,) the robot keypoints with a human joint.
+      pos: (T, K, 3) world, m, scaled. quat: (T, K, 4) wxyz (rest-relative, see the module).
+      human_pos: (T, N, 3) every human joint in the world, scaled (for drawing).
+      scale: the human -> robot length factor used.
+    """
+
+    keypoints: tuple[Keypoint, ...]
+    pos: np.ndarray
+    quat: np.ndarray
+    human_pos: np.ndarray
+    scale: float
+
+
+def keypoint_targets(motion: HumanMotion, joint_map: Mapping[str, str],
+                     keypoints: tuple[Keypoint, ...], model: mujoco.MjModel,
+                     scale: float | None = None) -> Targets:
+    """Targets of ``keypoints`` from ``motion`` through ``joint_map`` (keypoint -> joint name).
+
+    Keypoints the map lacks are left out; a map without the :data:`REQUIRED` ones or naming a
+    joint the skeleton lacks is a :class:`MotionFormatError`.
+    """
+    sk, src = motion.skeleton, motion.source
+    missing = [k for k in REQUIRED if k not in joint_map]
+    unknown = {k: j for k, j in joint_map.items() if j not in sk.names}
+    if missing or unknown:
+        raise MotionFormatError(
+            f"{src}: joint map {'lacks ' + str(missing) if missing else ''}"
+            f"{' names joints the skeleton lacks: ' + str(unknown) if unknown else ''} "
+            f"(skeleton joints: {', '.join(sk.names)})")
+    axes = world_axes(sk, joint_map["left_hip"], joint_map["right_hip"], joint_map["pelvis"],
+                      joint_map["neck"], src)
+    used = tuple(k for k in keypoints if k.name in joint_map)
+    idx = np.array([sk.index(joint_map[k.name]) for k in used])
+    rest = _rest_data(model)
+    if scale is None:
+        human_rest = rest_positions(sk)
+        names = {k.name: k for k in used}
+
+        def leg(points) -> float:
+            return sum(float(np.linalg.norm(points(a) - points(b))) for side in LEG
+                       for a, b in zip(side[:-1], side[1:]))
+
+        human = leg(lambda k: human_rest[sk.index(joint_map[k])])
+        robot = leg(lambda k: rest.xpos[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY,
+                                                           names[k].body)])
+        scale = robot / human
+    pos, rot = motion.global_pose()  # source axes
+    world_pos = scale * pos @ axes.T
+    world_rot = axes @ rot[:, idx] @ axes.T  # (T, K, 3, 3), identity at the rest pose
+    body_rest = np.stack([rest.body(k.body).xmat.reshape(3, 3) for k in used])
+    target_rot = world_rot @ body_rest
+    quat = np.empty((*target_rot.shape[:2], 4))
+    for t, k in np.ndindex(*target_rot.shape[:2]):
+        mujoco.mju_mat2Quat(quat[t, k], target_rot[t, k].reshape(-1))
+    return Targets(used, world_pos[:, idx], quat, world_pos, float(scale))
+
+
+# ------------------------------------------------------------------------- ground and figures
+
+def foot_points(spec: RobotSpec, model: mujoco.MjModel, qpos: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Per frame and foot (left, right): the lowest sole point's height (T, 2), m, and the foot
+    site's horizontal position (T, 2, 2)."""
+    data = mujoco.MjData(model)
+    geoms = spec.foot_geom_ids
+    left = np.array([model.geom(int(g)).name.startswith("left") for g in geoms])
+    low = np.empty((qpos.shape[0], 2))
+    xy = np.empty((qpos.shape[0], 2, 2))
+    for t, q in enumerate(qpos):
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        z = data.geom_xpos[geoms, 2] - model.geom_size[geoms, 0]
+        low[t] = z[left].min(), z[~left].min()
+        xy[t] = data.site_xpos[spec.feet_site_ids, :2]
+    return low, xy
+
+
+def foot_contacts(low: np.ndarray, xy: np.ndarray, fps: float, cfg: RetargetConfig
+                  ) -> np.ndarray:
+    """(T, 2) bool: low and slow feet, see :class:`RetargetConfig`."""
+    speed = np.linalg.norm(finite_difference(xy, 1.0 / fps), axis=-1)
+    return (low - low.min() < cfg.contact_height) & (speed < cfg.contact_speed)
+
+
+def ground_shift(low: np.ndarray, contact: np.ndarray) -> np.ndarray:
+    """(T,) root height shift: puts the lowest contacting foot point on the floor in contact
+    frames, interpolates in between (held at the ends), then lifts any frame whose lowest foot
+    point would be under the floor. Without contacts, one shift puts the clip's lowest foot
+    point on the floor."""
+    t = np.arange(low.shape[0])
+    lowest = low.min(axis=1)
+    any_contact = contact.any(axis=1)
+    if any_contact.any():
+        touching = np.where(contact, low, np.inf).min(axis=1)
+        shift = np.interp(t, t[any_contact], -touching[any_contact])
+    else:
+        shift = np.full(t.shape, -lowest.min())
+    return np.maximum(shift, -lowest)
+
+
+def quality(spec: RobotSpec, qpos: np.ndarray, keypoint_pos: np.ndarray, targets: Targets,
+            low: np.ndarray, xy: np.ndarray, contact: np.ndarray, fps: float) -> dict:
+    """The figures of one retargeted clip.
+
+    Args:
+      qpos: (T, nq) final clip. keypoint_pos: (T, K, 3) the IK solution's keypoints (before the
+        ground shift), compared with ``targets.pos``. low, xy: :func:`foot_points` of the final
+        clip. contact: (T, 2) contact mask.
+    """
+    err = np.linalg.norm(keypoint_pos - targets.pos, axis=-1)  # (T, K)
+    q = qpos[:, FREE_JOINT_QPOS:]
+    excess = np.maximum(spec.joint_range[:, 0] - q, q - spec.joint_range[:, 1])
+    speed = np.linalg.norm(finite_difference(xy, 1.0 / fps), axis=-1)  # (T, 2)
+    skate = speed[contact]
+    return {
+        "frames": int(qpos.shape[0]),
+        "fps": float(fps),
+        "scale": targets.scale,
+        "keypoint_err_mean_m": float(err.mean()),
+        "keypoint_err_max_m": float(err.max()),
+        "keypoint_err_mean_by_keypoint_m": {
+            k.name: float(e) for k, e in zip(targets.keypoints, err.mean(axis=0))},
+        "joint_limit_violations": int((excess > JOINT_LIMIT_TOL).sum()),
+        "joint_limit_max_excess_rad": float(max(excess.max(), 0.0)),
+        "contact_fraction": float(contact.mean()),
+        "foot_skating_mean_m_s": float(skate.mean()) if skate.size else 0.0,
+        "foot_skating_max_m_s": float(skate.max()) if skate.size else 0.0,
+        "min_foot_height_m": float(low.min()),
+    }
+
+
+@dataclasses.dataclass(frozen=True)
+class RetargetResult:
+    """What :func:`retarget` returns: the clip, its targets, the contact mask and the figures."""
+
+    clip: MotionClip
+    targets: Targets
+    contact: np.ndarray
+    metrics: dict
+
+
+def retarget(motion: HumanMotion, joint_map: Mapping[str, str], spec: RobotSpec,
+             cfg: RetargetConfig = RetargetConfig()) -> RetargetResult:
+    """Retarget ``motion`` onto ``spec``'s robot (see the module docstring)."""
+    model = spec.mj_model()
+    targets = keypoint_targets(motion, joint_map, robot_keypoints(spec), model, cfg.scale)
+    ik = KeypointIK(model, targets.keypoints, spec.joint_range, cfg.ik)
+    q0 = spec.default_qpos.copy()
+    pelvis = targets.keypoints[0]  # robot_keypoints puts the pelvis first
+    q0[3:7] = targets.quat[0, 0]
+    q0[:3] = targets.pos[0, 0] - quat_to_matrix(q0[3:7]) @ np.array(pelvis.offset)
+    qpos = ik.solve(q0, targets.pos, targets.quat)
+    keypoint_pos = np.stack([ik.points(q)[0] for q in qpos])
+    low, xy = foot_points(spec, model, qpos)
+    contact = foot_contacts(low, xy, motion.fps, cfg)
+    if cfg.ground:
+        qpos[:, 2] += ground_shift(low, contact)
+        low, xy = foot_points(spec, model, qpos)
+    clip = checked_clip(name=motion.name, source=motion.source, fps=motion.fps,
+                        root_pos=qpos[:, :3], root_quat=qpos[:, 3:7],
+                        joint_pos=qpos[:, FREE_JOINT_QPOS:], num_joints=spec.num_joints,
+                        joint_names=spec.joint_names)
+    metrics = quality(spec, qpos, keypoint_pos, targets, low, xy, contact, motion.fps)
+    return RetargetResult(clip, targets, contact, metrics)
+
+
+__all__ = ["REQUIRED", "RetargetConfig", "RetargetResult", "Targets", "foot_contacts",
+           "foot_points", "ground_shift", "keypoint_targets", "quality", "retarget",
+           "robot_keypoints"]
