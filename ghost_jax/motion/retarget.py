@@ -97,6 +97,7 @@ class Targets:
       keypoints: (K,) the robot keypoints with a human joint.
       pos: (T, K, 3) world, m, scaled. quat: (T, K, 4) wxyz (rest-relative, see the module).
       human_pos: (T, N, 3) every human joint in the world, scaled (for drawing).
+      parents: (N,) the skeleton's parent indices.
       scale: the human -> robot length factor used.
     """
 
@@ -104,6 +105,7 @@ class Targets:
     pos: np.ndarray
     quat: np.ndarray
     human_pos: np.ndarray
+    parents: np.ndarray
     scale: float
 
 
@@ -148,7 +150,7 @@ def keypoint_targets(motion: HumanMotion, joint_map: Mapping[str, str],
     quat = np.empty((*target_rot.shape[:2], 4))
     for t, k in np.ndindex(*target_rot.shape[:2]):
         mujoco.mju_mat2Quat(quat[t, k], target_rot[t, k].reshape(-1))
-    return Targets(used, world_pos[:, idx], quat, world_pos, float(scale))
+    return Targets(used, world_pos[:, idx], quat, world_pos, sk.parents, float(scale))
 
 
 # ------------------------------------------------------------------------- ground and figures
@@ -263,3 +265,28 @@ def retarget(motion: HumanMotion, joint_map: Mapping[str, str], spec: RobotSpec,
 __all__ = ["REQUIRED", "RetargetConfig", "RetargetResult", "Targets", "foot_contacts",
            "foot_points", "ground_shift", "keypoint_targets", "quality", "retarget",
            "robot_keypoints"]
+
+
+# ------------------------------------------------------------------------- human input
+
+def load_human(path, character=None, bvh_scale: float = 1.0, fps: float | None = None,
+               skeleton_map: str | None = None, joint_map: Mapping[str, str] | None = None
+               ) -> tuple[HumanMotion, dict[str, str]]:
+    """A human motion file and its keypoint -> joint map, by suffix: ``.bvh`` (map: ``joint_map``,
+    else the ``skeleton_map`` preset or the first preset that fits), else a DeepMimic clip
+    (``character`` beside it by default)."""
+    from pathlib import Path
+
+    from ghost_jax.motion.bvh import bvh_joint_map, load_bvh
+    from ghost_jax.motion.deepmimic import DEEPMIMIC_JOINT_MAP, load_deepmimic
+
+    path = Path(path)
+    if not path.is_file():
+        raise MotionFormatError(f"{path}: no such file")
+    if path.suffix.lower() == ".bvh":
+        motion = load_bvh(path, scale=bvh_scale, fps=fps)
+        found = joint_map or bvh_joint_map(motion.skeleton, skeleton_map, str(path), REQUIRED)
+    else:
+        motion = load_deepmimic(path, character, fps=fps)
+        found = joint_map or DEEPMIMIC_JOINT_MAP
+    return motion, dict(found)
