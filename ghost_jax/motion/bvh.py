@@ -134,11 +134,13 @@ def load_bvh(path: str | Path, scale: float = 1.0, fps: float | None = None) -> 
     lines.expect("Frames:")
     count = lines.number("the frame count")
     if count != int(count) or count < 2:
+        lines.pos -= 1
         raise lines.error(f"Frames: {count} (a clip needs at least 2 whole frames)")
     lines.expect("Frame")
     lines.expect("Time:")
     frame_time = lines.number("the frame time")
     if frame_time <= 0:
+        lines.pos -= 1
         raise lines.error(f"Frame Time {frame_time} must be > 0")
     n_chan = sum(len(j.channels) for j in joints)
     values = _motion_table(path, text, lines, int(count), n_chan)

@@ -16,6 +16,7 @@ and the quality figures of the result.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 from collections.abc import Mapping
 
 import mujoco
@@ -49,7 +50,7 @@ class RetargetConfig:
     contact_height: float = 0.03
     contact_speed: float = 0.5
     ground: bool = True
-    ik: IKConfig = IKConfig()
+    ik: IKConfig = dataclasses.field(default_factory=IKConfig)
 
 
 def robot_keypoints(spec: RobotSpec) -> tuple[Keypoint, ...]:
@@ -136,7 +137,7 @@ def keypoint_targets(motion: HumanMotion, joint_map: Mapping[str, str],
 
         def leg(points) -> float:
             return sum(float(np.linalg.norm(points(a) - points(b))) for side in LEG
-                       for a, b in zip(side[:-1], side[1:]))
+                       for a, b in itertools.pairwise(side))
 
         human = leg(lambda k: human_rest[sk.index(joint_map[k])])
         robot = leg(lambda k: rest.xpos[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY,
@@ -217,7 +218,7 @@ def quality(spec: RobotSpec, qpos: np.ndarray, keypoint_pos: np.ndarray, targets
         "keypoint_err_mean_m": float(err.mean()),
         "keypoint_err_max_m": float(err.max()),
         "keypoint_err_mean_by_keypoint_m": {
-            k.name: float(e) for k, e in zip(targets.keypoints, err.mean(axis=0))},
+            k.name: float(e) for k, e in zip(targets.keypoints, err.mean(axis=0), strict=True)},
         "joint_limit_violations": int((excess > JOINT_LIMIT_TOL).sum()),
         "joint_limit_max_excess_rad": float(max(excess.max(), 0.0)),
         "contact_fraction": float(contact.mean()),

@@ -1,4 +1,4 @@
-"""Human skeleton motion: a joint tree, per-frame local transforms and vectorised forward kinematics.
+"""Human skeleton motion: a joint tree, per-frame local transforms, vectorised forward kinematics.
 
 A :class:`HumanMotion` is what the human-motion readers (:mod:`ghost_jax.motion.deepmimic`,
 :mod:`ghost_jax.motion.bvh`) return and what retargeting consumes. It is kept in the source's own
