@@ -51,6 +51,11 @@ class IKConfig:
       smooth_weight: lambda of the velocity regulariser (per unit of rad^2 or m^2 per frame).
       damping: initial LM damping mu (adapted: /3 on success, x5 on failure).
       tol: stop when a step is shorter than this (rad or m).
+      restarts: extra starts of the first frame (hinges uniform within their limits, the
+        given base pose), the lowest cost wins: a single start often ends in a local minimum
+        (an arm on the wrong branch), and warm starting would carry it through the clip.
+      restart_iters: iterations of each start before the best is refined (``first_iters``).
+      seed: of the restarts.
     """
 
     iters: int = 30
@@ -58,6 +63,9 @@ class IKConfig:
     smooth_weight: float = 0.02
     damping: float = 1e-3
     tol: float = 1e-7
+    restarts: int = 16
+    restart_iters: int = 40
+    seed: int = 0
 
 
 class KeypointIK:
@@ -159,11 +167,30 @@ class KeypointIK:
         qpos[3:7] /= np.linalg.norm(qpos[3:7])
         return qpos
 
+    def cost(self, qpos: np.ndarray, t_pos: np.ndarray, t_quat: np.ndarray) -> float:
+        """The keypoint part of the objective at ``qpos`` (no velocity term)."""
+        r, _ = self._residual(qpos, t_pos, t_quat, None, jac=False)
+        return float(r @ r)
+
+    def first_frame(self, q_init: np.ndarray, t_pos: np.ndarray, t_quat: np.ndarray
+                    ) -> np.ndarray:
+        """The best of ``1 + cfg.restarts`` solves of one frame (see :class:`IKConfig`)."""
+        rng = np.random.default_rng(self.cfg.seed)
+        starts = [q_init]
+        for _ in range(self.cfg.restarts):
+            q = q_init.copy()
+            q[FREE_JOINT_QPOS:] = rng.uniform(self.lo, self.hi)
+            starts.append(q)
+        sols = [self.solve_frame(q, t_pos, t_quat, None, self.cfg.restart_iters) for q in starts]
+        best = min(sols, key=lambda q: self.cost(q, t_pos, t_quat))
+        return self.solve_frame(best, t_pos, t_quat, None, self.cfg.first_iters)
+
     def solve(self, q_init: np.ndarray, t_pos: np.ndarray, t_quat: np.ndarray) -> np.ndarray:
-        """All frames: (T, nq) qpos for targets (T, K, 3) and (T, K, 4) wxyz, each frame warm-
-        started from the previous solution and regularised towards it."""
+        """All frames: (T, nq) qpos for targets (T, K, 3) and (T, K, 4) wxyz, the first by
+        :meth:`first_frame`, each later one warm-started from the previous solution and
+        regularised towards it."""
         out = np.empty((t_pos.shape[0], self.model.nq))
-        q = self.solve_frame(q_init, t_pos[0], t_quat[0], None, self.cfg.first_iters)
+        q = self.first_frame(q_init, t_pos[0], t_quat[0])
         out[0] = q
         for t in range(1, t_pos.shape[0]):
             q = self.solve_frame(q, t_pos[t], t_quat[t], out[t - 1])

@@ -201,6 +201,10 @@ def quality(spec: RobotSpec, qpos: np.ndarray, keypoint_pos: np.ndarray, targets
             low: np.ndarray, xy: np.ndarray, contact: np.ndarray, fps: float) -> dict:
     """The figures of one retargeted clip.
 
+    Foot skating is the foot sites' horizontal speed in contact frames;
+    ``source_ankle_speed_in_contact_m_s`` is the scaled human ankles' in the same frames (what
+    the source itself slides).
+
     Args:
       qpos: (T, nq) final clip. keypoint_pos: (T, K, 3) the IK solution's keypoints (before the
         ground shift), compared with ``targets.pos``. low, xy: :func:`foot_points` of the final
@@ -211,6 +215,9 @@ def quality(spec: RobotSpec, qpos: np.ndarray, keypoint_pos: np.ndarray, targets
     excess = np.maximum(spec.joint_range[:, 0] - q, q - spec.joint_range[:, 1])
     speed = np.linalg.norm(finite_difference(xy, 1.0 / fps), axis=-1)  # (T, 2)
     skate = speed[contact]
+    names = [k.name for k in targets.keypoints]
+    ankles = [names.index(f"{side}_ankle") for side in ("left", "right")]
+    source = np.linalg.norm(finite_difference(targets.pos[:, ankles, :2], 1.0 / fps), axis=-1)
     return {
         "frames": int(qpos.shape[0]),
         "fps": float(fps),
@@ -224,6 +231,8 @@ def quality(spec: RobotSpec, qpos: np.ndarray, keypoint_pos: np.ndarray, targets
         "contact_fraction": float(contact.mean()),
         "foot_skating_mean_m_s": float(skate.mean()) if skate.size else 0.0,
         "foot_skating_max_m_s": float(skate.max()) if skate.size else 0.0,
+        "source_ankle_speed_in_contact_m_s": float(source[contact].mean()) if skate.size
+        else 0.0,
         "min_foot_height_m": float(low.min()),
     }
 

@@ -80,6 +80,10 @@ def test_ik_with_the_human_keypoints():
     q = ik.solve_frame(_start(truth), pos, quat, None, iters=200)
     assert np.abs(ik.points(q)[0] - pos).max() < 1e-7
     np.testing.assert_allclose(q[7:][LEGS_WAIST], truth[7:][LEGS_WAIST], atol=1e-5)
+    # the restarts of the first frame never end worse than the plain start
+    plain = ik.solve_frame(_start(truth), pos, quat, None, iters=40)
+    best = ik.first_frame(_start(truth), pos, quat)
+    assert ik.cost(best, pos, quat) <= ik.cost(plain, pos, quat) + 1e-12
 
 
 def test_joint_limits_are_never_violated():
