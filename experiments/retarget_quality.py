@@ -4,9 +4,11 @@ Each clip goes through ``ghost_jax.motion.retarget.retarget`` (defaults: leg-len
 bounded LM IK warm-started frame to frame, ground pass) and the record keeps, per clip: frames,
 fps, seconds (load + IK + ground pass, one CPU thread), keypoint error (mean/max, m, against the
 scaled human joints), joint-limit violations (count of frame-joint pairs beyond 1e-3 rad and the
-largest excess), foot skating (horizontal foot-site speed in contact frames, m/s), the contact
-fraction and the lowest foot point over the clip (m, < 0 = under the floor); then the mean over
-clips. ``--image`` renders one side-by-side frame (robot and source skeleton) of ``--image-clip``.
+largest excess), foot skating (horizontal foot-site speed in contact frames, m/s, beside the
+scaled human ankles' speed in the same frames), the contact fraction, the lowest foot point over
+the clip and the lowest point of the other floor-contact geoms (pelvis, torso, hands) (m, < 0 =
+under the floor); then the mean over clips. ``--image`` renders one side-by-side frame (robot
+and source skeleton) of ``--image-clip``.
 
     MUJOCO_GL=egl python -m experiments.retarget_quality \
         --image experiments/results/retarget_walk.png
@@ -26,7 +28,8 @@ from experiments.records import provenance, versions, write_record
 DEFAULT_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "deepmimic"
 FIGURES = ("seconds", "keypoint_err_mean_m", "keypoint_err_max_m", "joint_limit_violations",
            "joint_limit_max_excess_rad", "foot_skating_mean_m_s", "foot_skating_max_m_s",
-           "contact_fraction", "min_foot_height_m")
+           "source_ankle_speed_in_contact_m_s", "contact_fraction", "min_foot_height_m",
+           "min_body_height_m")
 
 
 def main(argv: list[str] | None = None) -> int:

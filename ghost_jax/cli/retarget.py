@@ -95,7 +95,8 @@ def run_retarget(cmd: Retarget) -> int:
           f"{m['joint_limit_violations']} (max {m['joint_limit_max_excess_rad']:.4f} rad); "
           f"foot skating {m['foot_skating_mean_m_s']:.3f} m/s in contact "
           f"({100 * m['contact_fraction']:.0f}% of foot-frames); "
-          f"min foot height {m['min_foot_height_m']:.4f} m")
+          f"min foot height {m['min_foot_height_m']:.4f} m, other floor-contact geoms "
+          f"{m['min_body_height_m']:.4f} m")
     for key in ("video", "image"):
         if key in m:
             print(f"wrote {m[key]}")

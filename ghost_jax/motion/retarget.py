@@ -10,7 +10,8 @@ and the quality figures of the result.
 4. Ground pass: a foot is in contact when its lowest point is within ``contact_height`` of the
    clip's lowest foot point and moves slower than ``contact_speed``; the root height is shifted so
    the lowest contacting foot point lies on the floor, the shift is interpolated between contact
-   frames, and no frame leaves a foot point under the floor.
+   frames, and no frame leaves a foot point (or a point of the other floor-contact geoms: pelvis,
+   torso, hands) under the floor.
 """
 
 from __future__ import annotations
@@ -156,22 +157,58 @@ def keypoint_targets(motion: HumanMotion, joint_map: Mapping[str, str],
 
 # ------------------------------------------------------------------------- ground and figures
 
-def foot_points(spec: RobotSpec, model: mujoco.MjModel, qpos: np.ndarray
-                ) -> tuple[np.ndarray, np.ndarray]:
-    """Per frame and foot (left, right): the lowest sole point's height (T, 2), m, and the foot
-    site's horizontal position (T, 2, 2)."""
+@dataclasses.dataclass(frozen=True)
+class GroundPoints:
+    """Heights over the floor of the robot's floor-contact geoms, per frame.
+
+    Attributes:
+      feet: (T, 2) lowest sole point of the left and right foot, m.
+      feet_xy: (T, 2, 2) horizontal position of the foot sites, m.
+      body: (T,) lowest point of the other geoms paired with the floor (pelvis, torso, hands),
+        m; +inf without such geoms.
+    """
+
+    feet: np.ndarray
+    feet_xy: np.ndarray
+    body: np.ndarray
+
+
+def ground_points(spec: RobotSpec, model: mujoco.MjModel, qpos: np.ndarray) -> GroundPoints:
+    """:class:`GroundPoints` of every frame of ``qpos`` (T, nq), exact for spheres, capsules and
+    boxes (other geom types: their bounding sphere)."""
     data = mujoco.MjData(model)
-    geoms = spec.foot_geom_ids
-    left = np.array([model.geom(int(g)).name.startswith("left") for g in geoms])
-    low = np.empty((qpos.shape[0], 2))
-    xy = np.empty((qpos.shape[0], 2, 2))
-    for t, q in enumerate(qpos):
+    feet = spec.foot_geom_ids
+    left = np.array([model.geom(int(g)).name.startswith("left") for g in feet])
+    floor = spec.floor_geom_id
+    paired = set(model.pair_geom1[model.pair_geom2 == floor]) | set(
+        model.pair_geom2[model.pair_geom1 == floor])
+    body = np.array(sorted(int(g) for g in paired - {int(g) for g in feet}), int)
+    t = qpos.shape[0]
+    out = GroundPoints(np.empty((t, 2)), np.empty((t, 2, 2)), np.full(t, np.inf))
+    for i, q in enumerate(qpos):
         data.qpos[:] = q
         mujoco.mj_kinematics(model, data)
-        z = data.geom_xpos[geoms, 2] - model.geom_size[geoms, 0]
-        low[t] = z[left].min(), z[~left].min()
-        xy[t] = data.site_xpos[spec.feet_site_ids, :2]
-    return low, xy
+        z = _lowest(model, data, feet)
+        out.feet[i] = z[left].min(), z[~left].min()
+        out.feet_xy[i] = data.site_xpos[spec.feet_site_ids, :2]
+        if body.size:
+            out.body[i] = _lowest(model, data, body).min()
+    return out
+
+
+def _lowest(model: mujoco.MjModel, data: mujoco.MjData, geoms: np.ndarray) -> np.ndarray:
+    """(G,) lowest world z of each geom."""
+    size = model.geom_size[geoms]
+    up = np.abs(data.geom_xmat[geoms].reshape(-1, 3, 3)[:, 2, :])  # |z row|: each axis' height
+    kind = model.geom_type[geoms]
+    reach = model.geom_rbound[geoms].copy()
+    sphere = kind == mujoco.mjtGeom.mjGEOM_SPHERE
+    capsule = kind == mujoco.mjtGeom.mjGEOM_CAPSULE
+    box = kind == mujoco.mjtGeom.mjGEOM_BOX
+    reach[sphere] = size[sphere, 0]
+    reach[capsule] = size[capsule, 0] + up[capsule, 2] * size[capsule, 1]
+    reach[box] = (up[box] * size[box]).sum(axis=1)
+    return data.geom_xpos[geoms, 2] - reach
 
 
 def foot_contacts(low: np.ndarray, xy: np.ndarray, fps: float, cfg: RetargetConfig
@@ -181,11 +218,12 @@ def foot_contacts(low: np.ndarray, xy: np.ndarray, fps: float, cfg: RetargetConf
     return (low - low.min() < cfg.contact_height) & (speed < cfg.contact_speed)
 
 
-def ground_shift(low: np.ndarray, contact: np.ndarray) -> np.ndarray:
-    """(T,) root height shift: puts the lowest contacting foot point on the floor in contact
-    frames, interpolates in between (held at the ends), then lifts any frame whose lowest foot
-    point would be under the floor. Without contacts, one shift puts the clip's lowest foot
-    point on the floor."""
+def ground_shift(low: np.ndarray, contact: np.ndarray, body: np.ndarray | None = None
+                 ) -> np.ndarray:
+    """(T,) root height shift: puts the lowest contacting foot point (``low`` (T, 2)) on the
+    floor in contact frames, interpolates in between (held at the ends), then lifts any frame
+    whose lowest foot point, or body point (``body`` (T,)), would be under the floor. Without
+    contacts, one shift puts the clip's lowest foot point on the floor."""
     t = np.arange(low.shape[0])
     lowest = low.min(axis=1)
     any_contact = contact.any(axis=1)
@@ -194,11 +232,13 @@ def ground_shift(low: np.ndarray, contact: np.ndarray) -> np.ndarray:
         shift = np.interp(t, t[any_contact], -touching[any_contact])
     else:
         shift = np.full(t.shape, -lowest.min())
+    if body is not None:
+        lowest = np.minimum(lowest, body)
     return np.maximum(shift, -lowest)
 
 
 def quality(spec: RobotSpec, qpos: np.ndarray, keypoint_pos: np.ndarray, targets: Targets,
-            low: np.ndarray, xy: np.ndarray, contact: np.ndarray, fps: float) -> dict:
+            ground: GroundPoints, contact: np.ndarray, fps: float) -> dict:
     """The figures of one retargeted clip.
 
     Foot skating is the foot sites' horizontal speed in contact frames;
@@ -207,13 +247,13 @@ def quality(spec: RobotSpec, qpos: np.ndarray, keypoint_pos: np.ndarray, targets
 
     Args:
       qpos: (T, nq) final clip. keypoint_pos: (T, K, 3) the IK solution's keypoints (before the
-        ground shift), compared with ``targets.pos``. low, xy: :func:`foot_points` of the final
-        clip. contact: (T, 2) contact mask.
+        ground shift), compared with ``targets.pos``. ground: :func:`ground_points` of the
+        final clip. contact: (T, 2) contact mask.
     """
     err = np.linalg.norm(keypoint_pos - targets.pos, axis=-1)  # (T, K)
     q = qpos[:, FREE_JOINT_QPOS:]
     excess = np.maximum(spec.joint_range[:, 0] - q, q - spec.joint_range[:, 1])
-    speed = np.linalg.norm(finite_difference(xy, 1.0 / fps), axis=-1)  # (T, 2)
+    speed = np.linalg.norm(finite_difference(ground.feet_xy, 1.0 / fps), axis=-1)  # (T, 2)
     skate = speed[contact]
     names = [k.name for k in targets.keypoints]
     ankles = [names.index(f"{side}_ankle") for side in ("left", "right")]
@@ -233,7 +273,8 @@ def quality(spec: RobotSpec, qpos: np.ndarray, keypoint_pos: np.ndarray, targets
         "foot_skating_max_m_s": float(skate.max()) if skate.size else 0.0,
         "source_ankle_speed_in_contact_m_s": float(source[contact].mean()) if skate.size
         else 0.0,
-        "min_foot_height_m": float(low.min()),
+        "min_foot_height_m": float(ground.feet.min()),
+        "min_body_height_m": float(ground.body.min()),
     }
 
 
@@ -259,22 +300,33 @@ def retarget(motion: HumanMotion, joint_map: Mapping[str, str], spec: RobotSpec,
     q0[:3] = targets.pos[0, 0] - quat_to_matrix(q0[3:7]) @ np.array(pelvis.offset)
     qpos = ik.solve(q0, targets.pos, targets.quat)
     keypoint_pos = np.stack([ik.points(q)[0] for q in qpos])
-    low, xy = foot_points(spec, model, qpos)
-    contact = foot_contacts(low, xy, motion.fps, cfg)
+    ground = ground_points(spec, model, qpos)
+    contact = foot_contacts(ground.feet, ground.feet_xy, motion.fps, cfg)
     if cfg.ground:
-        qpos[:, 2] += ground_shift(low, contact)
-        low, xy = foot_points(spec, model, qpos)
+        qpos[:, 2] += ground_shift(ground.feet, contact, ground.body)
+        ground = ground_points(spec, model, qpos)
     clip = checked_clip(name=motion.name, source=motion.source, fps=motion.fps,
                         root_pos=qpos[:, :3], root_quat=qpos[:, 3:7],
                         joint_pos=qpos[:, FREE_JOINT_QPOS:], num_joints=spec.num_joints,
                         joint_names=spec.joint_names)
-    metrics = quality(spec, qpos, keypoint_pos, targets, low, xy, contact, motion.fps)
+    metrics = quality(spec, qpos, keypoint_pos, targets, ground, contact, motion.fps)
     return RetargetResult(clip, targets, contact, metrics)
 
 
-__all__ = ["REQUIRED", "RetargetConfig", "RetargetResult", "Targets", "foot_contacts",
-           "foot_points", "ground_shift", "keypoint_targets", "quality", "retarget",
-           "robot_keypoints"]
+__all__ = [
+    "REQUIRED",
+    "GroundPoints",
+    "RetargetConfig",
+    "RetargetResult",
+    "Targets",
+    "foot_contacts",
+    "ground_points",
+    "ground_shift",
+    "keypoint_targets",
+    "quality",
+    "retarget",
+    "robot_keypoints",
+]
 
 
 # ------------------------------------------------------------------------- human input

@@ -17,7 +17,13 @@ from ghost_jax.motion.clip import MotionFormatError
 from ghost_jax.motion.deepmimic import DEEPMIMIC_JOINT_MAP, load_deepmimic
 from ghost_jax.motion.formats import load_motion, save_canonical
 from ghost_jax.motion.ik import IKConfig, Keypoint, KeypointIK
-from ghost_jax.motion.retarget import ground_shift, load_human, retarget, robot_keypoints
+from ghost_jax.motion.retarget import (
+    ground_points,
+    ground_shift,
+    load_human,
+    retarget,
+    robot_keypoints,
+)
 from ghost_jax.motion.skeleton import Skeleton
 from ghost_jax.motion.validate import joint_limit_report
 from ghost_jax.robots import load_robot
@@ -109,6 +115,37 @@ def test_ground_shift_by_hand():
     # lifted to -0.05
     np.testing.assert_allclose(ground_shift(low, contact), [-0.10, -0.05, -0.02, 0.02, 0.02])
     np.testing.assert_allclose(ground_shift(low, np.zeros_like(contact)), [0.02] * 5)
+    # a hand 0.05 m under the floor in frame 2 (as the feet are placed) lifts it to +0.05
+    body = np.array([1.0, 1.0, -0.05, 1.0, 1.0])
+    np.testing.assert_allclose(ground_shift(low, contact, body), [-0.10, -0.05, 0.05, 0.02, 0.02])
+
+
+def test_ground_points_against_corners_and_axis_samples():
+    qpos = np.stack([_known_pose(s, spread=1.0) for s in range(3)])
+    points = ground_points(SPEC, MODEL, qpos)
+    data = mujoco.MjData(MODEL)
+    floor = SPEC.floor_geom_id
+    paired = {*MODEL.pair_geom1[MODEL.pair_geom2 == floor],
+              *MODEL.pair_geom2[MODEL.pair_geom1 == floor]}
+    body = [g for g in paired if g not in SPEC.foot_geom_ids]
+    assert {MODEL.geom(int(g)).name for g in body} == {
+        "pelvis_collision", "torso_collision", "left_hand_collision", "right_hand_collision"}
+    for t, q in enumerate(qpos):
+        data.qpos[:] = q
+        mujoco.mj_kinematics(MODEL, data)
+        lows = []
+        for g in body:
+            rot, centre = data.geom_xmat[g].reshape(3, 3), data.geom_xpos[g]
+            size = MODEL.geom_size[g]
+            if MODEL.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX:  # the 8 corners
+                corners = np.array(np.meshgrid(*[[-1, 1]] * 3)).reshape(3, -1).T * size
+                lows.append((centre + corners @ rot.T)[:, 2].min())
+            else:  # capsule: the axis, finely sampled, less the radius
+                axis = np.linspace(-size[1], size[1], 20001)[:, None] * rot[:, 2]
+                lows.append((centre + axis)[:, 2].min() - size[0])
+        assert points.body[t] == pytest.approx(min(lows), abs=1e-9)
+        soles = data.geom_xpos[SPEC.foot_geom_ids, 2] - MODEL.geom_size[SPEC.foot_geom_ids, 0]
+        assert points.feet[t].tolist() == [soles[:4].min(), soles[4:].min()]
 
 
 @pytest.fixture()
@@ -186,6 +223,7 @@ def test_real_clip(shared_data_dir, tmp_path):
     result = retarget(motion, joint_map, SPEC)
     m = result.metrics
     assert m["joint_limit_violations"] == 0 and m["min_foot_height_m"] > -1e-9
+    assert m["min_body_height_m"] > -1e-9
     assert m["keypoint_err_mean_m"] < 0.06
     clip = load_motion(save_canonical(result.clip, tmp_path / "walk.npz", SPEC), SPEC)
     np.testing.assert_array_equal(clip.joint_pos, result.clip.joint_pos)
