@@ -41,14 +41,14 @@ def add_skeleton(scene: mujoco.MjvScene, pos: np.ndarray, parents: np.ndarray,
 
 def side_by_side_frames(model: mujoco.MjModel, qpos: np.ndarray, human_pos: np.ndarray,
                         parents: np.ndarray, frames: Sequence[int],
-                        offset: Sequence[float] = (0.0, 1.2, 0.0), width: int = 480,
+                        offset: Sequence[float] = (0.0, 1.0, 0.0), width: int = 480,
                         height: int = 360, fast: bool = True) -> list[np.ndarray]:
     """(H, W, 3) uint8 images of the robot at ``qpos[t]`` (T, nq) and the skeleton
     ``human_pos[t]`` (T, N, 3, world, m) shifted by ``offset``, for each ``t`` in ``frames``.
 
     The camera looks at the pair from the front-left (the robot faces +x at rest)."""
-    renderer = OffscreenRenderer(model, width, height, distance=3.4, azimuth=200.0,
-                                 elevation=-12.0, fast=fast)
+    renderer = OffscreenRenderer(model, width, height, distance=2.9, azimuth=200.0,
+                                 elevation=-20.0, fast=fast)
     data = mujoco.MjData(model)
     offset = np.asarray(offset, np.float64)
     images = []
@@ -59,7 +59,7 @@ def side_by_side_frames(model: mujoco.MjModel, qpos: np.ndarray, human_pos: np.n
             mujoco.mj_kinematics(model, data)
             skeleton = human_pos[t] + offset
             renderer.camera.lookat[:] = 0.5 * (qpos[t, :3] + skeleton[0])
-            renderer.camera.lookat[2] = 0.7
+            renderer.camera.lookat[2] = 0.55
             mujoco.mjv_updateScene(model, data, renderer.option, None, renderer.camera,
                                    mujoco.mjtCatBit.mjCAT_ALL, renderer.scene)
             if fast:
