@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 
 import mujoco
 import numpy as np
@@ -172,13 +173,7 @@ def test_retarget_a_written_clip(stepping, tmp_path):
 
 def test_bvh_and_deepmimic_give_the_same_clip(stepping, tmp_path):
     dm = load_deepmimic(stepping)
-    rename = {**CMU_NAMES, **{k.replace("left", "right"): v.replace("Left", "Right")
-                              for k, v in CMU_NAMES.items()}}
-    sk = dm.skeleton
-    cmu = dataclasses.replace(dm, skeleton=Skeleton(tuple(rename[n] for n in sk.names),
-                                                    sk.parents, sk.offsets))
-    path = save_bvh(cmu, tmp_path / "step.bvh", order="ZXY", scale=0.01)
-    motion, joint_map = load_human(path, bvh_scale=0.01)
+    motion, joint_map = load_human(_cmu_bvh(stepping, tmp_path), bvh_scale=0.01)
     assert joint_map["left_hip"] == "LeftUpLeg"
     a = retarget(dm, DEEPMIMIC_JOINT_MAP, SPEC).clip
     b = retarget(motion, joint_map, SPEC).clip
@@ -196,6 +191,62 @@ def test_cli(stepping, tmp_path, capsys):
     bad.write_text('{"Frames": [[1, 2]')
     assert run_retarget(tyro.cli(Retarget, args=[str(bad), "--out", str(out)])) == 2
     assert f"{bad}: line 1: not valid JSON" in capsys.readouterr().err
+
+
+def _cmu_bvh(stepping, tmp_path, rename=None):
+    dm = load_deepmimic(stepping)
+    names = {**CMU_NAMES, **{k.replace("left", "right"): v.replace("Left", "Right")
+                             for k, v in CMU_NAMES.items()}}
+    names.update(rename or {})
+    sk = dm.skeleton
+    cmu = dataclasses.replace(dm, skeleton=Skeleton(tuple(names[n] for n in sk.names),
+                                                    sk.parents, sk.offsets))
+    return save_bvh(cmu, tmp_path / "step.bvh", order="ZXY", scale=0.01)
+
+
+def test_cli_bvh_joint_maps(stepping, tmp_path, capsys):
+    # LeftLeg renamed: no preset fits, the error names what is missing; a --joint-map fixes it
+    path = _cmu_bvh(stepping, tmp_path, {"left_knee": "LeftShin"})
+    out = tmp_path / "clip.npz"
+    args = [str(path), "--out", str(out), "--bvh-scale", "0.01"]
+    assert run_retarget(tyro.cli(Retarget, args=args)) == 2
+    err = capsys.readouterr().err
+    assert f"{path}: unknown skeleton" in err and "cmu lacks left_knee" in err
+    joint_map = tmp_path / "map.json"  # the legs only, the shin by its new name
+    joint_map.write_text(json.dumps({
+        "pelvis": "Hips", "neck": "Neck", "left_hip": "LeftUpLeg", "left_knee": "LeftShin",
+        "left_ankle": "LeftFoot", "right_hip": "RightUpLeg", "right_knee": "RightLeg",
+        "right_ankle": "RightFoot"}))
+    assert run_retarget(tyro.cli(Retarget, args=[*args, "--joint-map", str(joint_map),
+                                                 "--json"])) == 0
+    record = json.loads(capsys.readouterr().out)
+    assert record["joint_limit_violations"] == 0 and record["frames"] == 10
+    assert set(record["keypoint_err_mean_by_keypoint_m"]) == {
+        "pelvis", "neck", "left_hip", "left_knee", "left_ankle", "right_hip", "right_knee",
+        "right_ankle"}
+    assert load_motion(out, SPEC).num_frames == 10
+
+
+def test_cli_image_and_video(stepping, tmp_path, capsys):
+    from ghost_jax.eval.video import NoGLBackend, gl_context
+
+    try:
+        gl_context(64, 64)[0].free()
+    except NoGLBackend as err:
+        pytest.skip(f"no OpenGL backend for offscreen rendering: {err}")
+    image, video = tmp_path / "frame.png", tmp_path / "side.gif"
+    args = [str(stepping), "--out", str(tmp_path / "c.npz"), "--image", str(image),
+            "--image-frame", "3", "--video", str(video)]
+    assert run_retarget(tyro.cli(Retarget, args=args)) == 0
+    from PIL import Image
+
+    with Image.open(image) as img:
+        pixels = np.asarray(img)
+    assert pixels.shape == (360, 480, 3)
+    skeleton = (pixels[..., 0] > 200) & (pixels[..., 1] > 100) & (pixels[..., 2] < 90)
+    assert skeleton.sum() > 200  # the orange skeleton is in the picture
+    with Image.open(video) as gif:
+        assert gif.n_frames == 10
 
 
 def test_unknown_skeleton_mapping(stepping):
