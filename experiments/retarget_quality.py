@@ -27,7 +27,8 @@ from experiments.records import provenance, versions, write_record
 
 DEFAULT_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "deepmimic"
 FIGURES = ("seconds", "keypoint_err_mean_m", "keypoint_err_max_m", "joint_limit_violations",
-           "joint_limit_max_excess_rad", "foot_skating_mean_m_s", "foot_skating_max_m_s",
+           "joint_limit_max_excess_rad", "joint_speed_p99_rad_s", "joint_speed_max_rad_s",
+           "foot_skating_mean_m_s", "foot_skating_max_m_s",
            "source_ankle_speed_in_contact_m_s", "contact_fraction", "min_foot_height_m",
            "min_body_height_m")
 

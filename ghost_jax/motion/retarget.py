@@ -241,7 +241,8 @@ def quality(spec: RobotSpec, qpos: np.ndarray, keypoint_pos: np.ndarray, targets
             ground: GroundPoints, contact: np.ndarray, fps: float) -> dict:
     """The figures of one retargeted clip.
 
-    Foot skating is the foot sites' horizontal speed in contact frames;
+    Joint speeds (finite differences) show jumps (an IK branch flip) the velocity term did
+    not prevent. Foot skating is the foot sites' horizontal speed in contact frames;
     ``source_ankle_speed_in_contact_m_s`` is the scaled human ankles' in the same frames (what
     the source itself slides).
 
@@ -255,6 +256,7 @@ def quality(spec: RobotSpec, qpos: np.ndarray, keypoint_pos: np.ndarray, targets
     excess = np.maximum(spec.joint_range[:, 0] - q, q - spec.joint_range[:, 1])
     speed = np.linalg.norm(finite_difference(ground.feet_xy, 1.0 / fps), axis=-1)  # (T, 2)
     skate = speed[contact]
+    joint_speed = np.abs(finite_difference(q, 1.0 / fps))  # (T, J) rad/s
     names = [k.name for k in targets.keypoints]
     ankles = [names.index(f"{side}_ankle") for side in ("left", "right")]
     source = np.linalg.norm(finite_difference(targets.pos[:, ankles, :2], 1.0 / fps), axis=-1)
@@ -268,6 +270,8 @@ def quality(spec: RobotSpec, qpos: np.ndarray, keypoint_pos: np.ndarray, targets
             k.name: float(e) for k, e in zip(targets.keypoints, err.mean(axis=0), strict=True)},
         "joint_limit_violations": int((excess > JOINT_LIMIT_TOL).sum()),
         "joint_limit_max_excess_rad": float(max(excess.max(), 0.0)),
+        "joint_speed_p99_rad_s": float(np.percentile(joint_speed, 99)),
+        "joint_speed_max_rad_s": float(joint_speed.max()),
         "contact_fraction": float(contact.mean()),
         "foot_skating_mean_m_s": float(skate.mean()) if skate.size else 0.0,
         "foot_skating_max_m_s": float(skate.max()) if skate.size else 0.0,
