@@ -61,7 +61,7 @@ class EmbeddingCache:
             self.dim = int(dim)
         elif dim != self.dim:
             raise EmbeddingCacheError(
-                f"embedding cache {self.path} holds {dim}-d rows, the encoder makes {self.dim}-d")
+                f"embedding cache {self.path}: rows are {dim}-d, the encoder makes {self.dim}-d")
 
     def __len__(self) -> int:
         return len(self._rows)
