@@ -116,7 +116,7 @@ class Tokenizer:
         seqs = self.token_ids(texts)
         limit = self.max_seq_length
         truncated = np.array([len(s) > limit for s in seqs], dtype=bool)
-        seqs = [s[: limit - 1] + [self.sep_id] if len(s) > limit else s for s in seqs]
+        seqs = [[*s[: limit - 1], self.sep_id] if len(s) > limit else s for s in seqs]
         if truncated.any():
             warnings.warn(f"texts {np.flatnonzero(truncated).tolist()} exceed {limit} tokens "
                           f"and were truncated", UserWarning, stacklevel=2)

@@ -38,7 +38,7 @@ def test_round_trip(tmp_path):
 
 
 def test_bad_caches(tmp_path):
-    with pytest.raises(EmbeddingCacheError, match="must be an .npz"):
+    with pytest.raises(EmbeddingCacheError, match=r"must be an \.npz"):
         EmbeddingCache(tmp_path / "emb.json")
     bad = tmp_path / "bad.npz"
     bad.write_bytes(b"not a zip")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import sys
 
 import jax
@@ -17,9 +18,9 @@ from ghost_jax.conditioning.text import (
     MissingTextDependency,
     TextModelError,
     Tokenizer,
+    model_files,
     resolve_model_dir,
 )
-from ghost_jax.conditioning.text import model_files
 from ghost_jax.conditioning.text.model_files import params_from_tensors, read_config
 
 TINY = BertConfig(vocab_size=40, hidden_size=16, num_layers=2, num_heads=4, intermediate_size=24,
@@ -103,11 +104,11 @@ def test_read_config(tmp_path):
 
 def test_model_dir_lookup(tmp_path, monkeypatch):
     monkeypatch.setenv(MODEL_ENV_VAR, str(tmp_path))
-    with pytest.raises(TextModelError, match="lacks config.json, tokenizer.json, model.safe"):
+    with pytest.raises(TextModelError, match=r"lacks config\.json, tokenizer\.json, model\.safe"):
         resolve_model_dir()
     other = tmp_path / "other"
     other.mkdir()
-    with pytest.raises(TextModelError, match=f"{other} lacks"):
+    with pytest.raises(TextModelError, match=re.escape(f"{other} lacks")):
         resolve_model_dir(other)  # the explicit path wins over the variable
     monkeypatch.delenv(MODEL_ENV_VAR)
     monkeypatch.setitem(sys.modules, model_files.WEIGHTS_PACKAGE, None)  # import fails
