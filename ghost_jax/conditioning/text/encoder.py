@@ -132,7 +132,8 @@ class TextEncoder:
       model_id: ``all-MiniLM-L6-v2@<sha256[:16] of the weights>/<max_seq_length>``; cache keys
         hash it with the text, so another model or limit never reads these embeddings.
       tokenizer: the ``Tokenizer`` (``tokenizer.json``, truncation at ``max_seq_length``).
-      params: the flax params tree (float32 NumPy leaves).
+      params: the flax params tree, float32 arrays on the default device (put there once, so
+        a call moves only the ids and mask).
       disk_cache: the ``EmbeddingCache`` or None.
       traces: how many times the forward was traced (one per new (batch, length) bucket).
     """
@@ -140,7 +141,7 @@ class TextEncoder:
     def __init__(self, cfg: BertConfig, params: dict[str, Any], tokenizer: Tokenizer,
                  model_id: str, disk_cache: EmbeddingCache | None = None):
         self.cfg = cfg
-        self.params = params
+        self.params = jax.device_put(params)
         self.tokenizer = tokenizer
         self.model_id = model_id
         self.disk_cache = disk_cache
