@@ -29,7 +29,6 @@ from pathlib import Path
 from typing import Any
 
 import jax
-import numpy as np
 
 from experiments.bench_student import cpu_model, cpu_simd, time_calls
 from experiments.records import env_vars, provenance, versions, write_record

@@ -17,6 +17,7 @@ float32 reference (no TF32).
 from __future__ import annotations
 
 import functools
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -182,7 +183,11 @@ class TextEncoder:
         order = np.argsort(counts, kind="stable")[::-1]
         for start in range(0, len(texts), MAX_BATCH):
             rows = order[start:start + MAX_BATCH]
-            batch = self.tokenizer([texts[i] for i in rows])
+            batch = self.tokenizer([texts[i] for i in rows], warn=False)
+            for i in rows[batch.truncated]:
+                warnings.warn(f"a text of {counts[i]} tokens exceeds {self.max_tokens} tokens "
+                              f"and was truncated: {texts[i][:40]!r}...", UserWarning,
+                              stacklevel=3)
             pad_rows = batch_bucket(len(rows)) - len(rows)
             ids = np.pad(batch.ids, ((0, pad_rows), (0, 0)), constant_values=self.cfg.pad_token_id)
             mask = np.pad(batch.mask, ((0, pad_rows), (0, 0)))
@@ -194,7 +199,9 @@ class TextEncoder:
 
         Each text must be a ``str`` with a non-space character (``TextInputError`` otherwise);
         one over ``max_tokens`` tokens is truncated with a ``UserWarning``. Texts already seen
-        (in memory or in ``disk_cache``) are not encoded again; new ones are added to both.
+        (in memory or in ``disk_cache``) are not encoded again; new ones are added to both,
+        and the disk cache is rewritten once per call that adds any: pass a caption library
+        in one call rather than text by text.
         """
         texts = validate_texts(texts)
         keys = {t: cache_key(self.model_id, t) for t in texts}

@@ -107,17 +107,19 @@ class Tokenizer:
         """Tokens of one text, ``[CLS]`` and ``[SEP]`` included, before truncation."""
         return len(self.token_ids([text])[0])
 
-    def __call__(self, texts: Sequence[str], pad_to: int | None = None) -> TokenBatch:
+    def __call__(self, texts: Sequence[str], pad_to: int | None = None,
+                 warn: bool = True) -> TokenBatch:
         """Ids and mask of ``texts``, padded to ``pad_to`` (default: the bucket of the longest).
 
         Texts over ``max_seq_length`` tokens keep their first ``max_seq_length - 1`` tokens
-        and ``[SEP]``, with a ``UserWarning`` naming them.
+        and ``[SEP]``, with a ``UserWarning`` naming their indices (unless ``warn`` is False:
+        ``TokenBatch.truncated`` says which).
         """
         seqs = self.token_ids(texts)
         limit = self.max_seq_length
         truncated = np.array([len(s) > limit for s in seqs], dtype=bool)
         seqs = [[*s[: limit - 1], self.sep_id] if len(s) > limit else s for s in seqs]
-        if truncated.any():
+        if warn and truncated.any():
             warnings.warn(f"texts {np.flatnonzero(truncated).tolist()} exceed {limit} tokens "
                           f"and were truncated", UserWarning, stacklevel=2)
         lengths = np.array([len(s) for s in seqs], dtype=np.int32)

@@ -91,7 +91,7 @@ def test_bad_input_and_long_text(text_encoder):
     with pytest.raises(TextInputError, match="text 1 is empty"):
         text_encoder.embed([WALK, " "])
     long = "walk " * 300
-    with pytest.warns(UserWarning, match="exceed 256 tokens and were truncated"):
+    with pytest.warns(UserWarning, match="a text of 302 tokens exceeds 256 tokens and was trunc"):
         e = text_encoder.embed([long])
     ids = [101] + [3328] * 254 + [102]  # "walk" is 3328; the first 255 tokens and [SEP]
     assert text_encoder.tokenizer.token_ids(["walk"])[0] == [101, 3328, 102]
