@@ -179,13 +179,13 @@ class TextEncoder:
     def _encode(self, texts: list[str]) -> np.ndarray:
         """Embeddings ``(N, H)`` of distinct texts, longest-first in bucketed batches."""
         out = np.zeros((len(texts), self.dim), dtype=np.float32)
-        counts = [len(s) for s in self.tokenizer.token_ids(texts)]
-        order = np.argsort(counts, kind="stable")[::-1]
+        seqs = self.tokenizer.token_ids(texts)
+        order = np.argsort([len(s) for s in seqs], kind="stable")[::-1]
         for start in range(0, len(texts), MAX_BATCH):
             rows = order[start:start + MAX_BATCH]
-            batch = self.tokenizer([texts[i] for i in rows], warn=False)
+            batch = self.tokenizer.pad([seqs[i] for i in rows])
             for i in rows[batch.truncated]:
-                warnings.warn(f"a text of {counts[i]} tokens exceeds {self.max_tokens} tokens "
+                warnings.warn(f"a text of {len(seqs[i])} tokens exceeds {self.max_tokens} tokens "
                               f"and was truncated: {texts[i][:40]!r}...", UserWarning,
                               stacklevel=3)
             pad_rows = batch_bucket(len(rows)) - len(rows)

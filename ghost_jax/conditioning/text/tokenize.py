@@ -115,13 +115,18 @@ class Tokenizer:
         and ``[SEP]``, with a ``UserWarning`` naming their indices (unless ``warn`` is False:
         ``TokenBatch.truncated`` says which).
         """
-        seqs = self.token_ids(texts)
+        batch = self.pad(self.token_ids(texts), pad_to)
+        if warn and batch.truncated.any():
+            warnings.warn(f"texts {np.flatnonzero(batch.truncated).tolist()} exceed "
+                          f"{self.max_seq_length} tokens and were truncated", UserWarning,
+                          stacklevel=2)
+        return batch
+
+    def pad(self, seqs: Sequence[list[int]], pad_to: int | None = None) -> TokenBatch:
+        """``TokenBatch`` of id lists from ``token_ids``: truncated and padded, no warning."""
         limit = self.max_seq_length
         truncated = np.array([len(s) > limit for s in seqs], dtype=bool)
         seqs = [[*s[: limit - 1], self.sep_id] if len(s) > limit else s for s in seqs]
-        if warn and truncated.any():
-            warnings.warn(f"texts {np.flatnonzero(truncated).tolist()} exceed {limit} tokens "
-                          f"and were truncated", UserWarning, stacklevel=2)
         lengths = np.array([len(s) for s in seqs], dtype=np.int32)
         longest = int(lengths.max(initial=1))
         width = bucket_length(longest, limit) if pad_to is None else int(pad_to)
