@@ -53,10 +53,11 @@ class EmbeddingCache:
         if rows.ndim != 2 or keys.shape != (rows.shape[0],):
             raise EmbeddingCacheError(f"embedding cache {self.path}: keys {keys.shape} and "
                                       f"embeddings {rows.shape} do not pair up")
-        self._check_dim(rows.shape[1])
+        self.check_dim(rows.shape[1])
         self._rows = {str(k): r for k, r in zip(keys, rows.astype(np.float32), strict=True)}
 
-    def _check_dim(self, dim: int) -> None:
+    def check_dim(self, dim: int) -> None:
+        """Adopt ``dim`` as the row width if none is set yet, else refuse another width."""
         if self.dim is None:
             self.dim = int(dim)
         elif dim != self.dim:
@@ -79,7 +80,7 @@ class EmbeddingCache:
         rows = np.asarray(rows, dtype=np.float32)
         if rows.ndim != 2 or rows.shape[0] != len(keys):
             raise EmbeddingCacheError(f"put: {len(keys)} keys for rows of shape {rows.shape}")
-        self._check_dim(rows.shape[1])
+        self.check_dim(rows.shape[1])
         for key, row in zip(keys, rows, strict=True):
             self._rows[key] = row.copy()
         self._dirty = self._dirty or bool(keys)

@@ -36,7 +36,12 @@ from ghost_jax.conditioning.text.model_files import (
     resolve_model_dir,
     weights_digest,
 )
-from ghost_jax.conditioning.text.tokenize import Tokenizer, check_prompt, validate_texts
+from ghost_jax.conditioning.text.tokenize import (
+    TextInputError,
+    Tokenizer,
+    check_prompt,
+    validate_texts,
+)
 
 MODEL_NAME = "all-MiniLM-L6-v2"
 # Largest batch of one forward; smaller batches pad to the next power of two.
@@ -151,7 +156,7 @@ class TextEncoder:
         self._model = MiniLM(cfg)
         self._forward = jax.jit(self._forward_impl)
         if disk_cache is not None:
-            disk_cache._check_dim(cfg.hidden_size)
+            disk_cache.check_dim(cfg.hidden_size)
 
     @property
     def dim(self) -> int:
@@ -168,12 +173,22 @@ class TextEncoder:
         self.traces += 1  # runs only while tracing
         return mean_pool_normalize(self._model.apply({"params": params}, ids, mask), mask)
 
+    def _check_batch(self, ids: np.ndarray, mask: np.ndarray) -> None:
+        ids, mask = np.asarray(ids), np.asarray(mask)
+        if ids.ndim != 2 or ids.shape != mask.shape:
+            raise TextInputError(f"ids {ids.shape} and mask {mask.shape} must be one (B, L)")
+        if ids.shape[1] > self.cfg.max_position:
+            raise TextInputError(f"{ids.shape[1]} tokens, more than the model's "
+                                 f"{self.cfg.max_position} positions")
+
     def forward(self, ids: np.ndarray, mask: np.ndarray) -> np.ndarray:
         """Embeddings ``(B, H)`` float32 of padded ``ids, mask (B, L)``, no cache, no bucketing."""
+        self._check_batch(ids, mask)
         return np.asarray(self._forward(self.params, jnp.asarray(ids), jnp.asarray(mask)))
 
     def token_states(self, ids: np.ndarray, mask: np.ndarray) -> np.ndarray:
-        """Last-layer token states ``(B, L, H)`` (for tests and for token-level conditioning)."""
+        """Last-layer token states ``(B, L, H)`` (not jitted; for token-level conditioning)."""
+        self._check_batch(ids, mask)
         return np.asarray(self._model.apply({"params": self.params}, ids, mask))
 
     def _encode(self, texts: list[str]) -> np.ndarray:

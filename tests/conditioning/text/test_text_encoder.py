@@ -29,6 +29,14 @@ def test_padding_does_not_change_an_embedding(text_encoder):
     mixed = text_encoder.forward(both.ids, both.mask)
     np.testing.assert_allclose(e64, e16, atol=1e-6)
     np.testing.assert_allclose(mixed[:1], e16, atol=1e-6)
+    states = text_encoder.token_states(wide.ids, wide.mask)
+    assert states.shape == (1, 64, 384)
+    pooled = states[0, :6].mean(0)
+    np.testing.assert_allclose(pooled / np.linalg.norm(pooled), e16[0], atol=1e-5)
+    with pytest.raises(TextInputError, match="must be one"):
+        text_encoder.forward(wide.ids, wide.mask[:, :10])
+    with pytest.raises(TextInputError, match="more than the model's 512 positions"):
+        text_encoder.forward(np.zeros((1, 600), np.int32), np.ones((1, 600), np.int32))
     # the mask matters: counting the padding as tokens gives another embedding
     wrong = text_encoder.forward(wide.ids, np.ones_like(wide.mask))
     assert np.abs(wrong - e16).max() > 1e-2
