@@ -52,6 +52,7 @@ BENCHMARKS = {
     "env": ("experiments.bench_env", "Env and physics steps/s against MuJoCo Playground's G1."),
     "ppo": ("experiments.bench_ppo", "PPO training steps/s against Brax PPO on the same env."),
     "student": ("experiments.bench_student", "Student action latency for 1, 2, 4 DDIM steps."),
+    "text": ("experiments.bench_text", "Text encoder (MiniLM) tokenise / encode latency, batch 1."),
 }
 HELP_FLAGS = ("-h", "--help")
 
