@@ -35,7 +35,7 @@ def sheet_times(duration: float, every: float, start_s: float = 0.0,
     end = duration if end_s is None else min(end_s, duration)
     if not (0.0 <= start_s <= end):
         raise SheetError(f"start {start_s} s is outside the clip's [0, {end:.3f}] s")
-    n = int(math.floor((end - start_s) / every + 1e-9)) + 1
+    n = math.floor((end - start_s) / every + 1e-9) + 1
     return start_s + every * np.arange(n)
 
 
