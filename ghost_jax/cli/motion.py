@@ -48,10 +48,33 @@ class Builtin:
     robot: str = "g1"
 
 
+@dataclasses.dataclass(frozen=True)
+class Sheet:
+    """Render a clip's poses every ``--every`` seconds into one PNG contact sheet (needs an
+    OpenGL backend: EGL, OSMesa or a display)."""
+
+    clip: Annotated[str, tyro.conf.Positional]
+    """A motion file, or a built-in clip name (``squat``, ...)."""
+    out: Path = Path("sheet.png")
+    every: float = 0.5
+    """Seconds between tiles."""
+    start: float = 0.0
+    """First tile time (s)."""
+    end: float | None = None
+    """Last tile time (s); default: the clip's end."""
+    columns: int = 10
+    tile: int = 160
+    """Tile width and height (px)."""
+    fps: float | None = None
+    """Frame rate of inputs that do not carry one (G1 CSVs)."""
+    robot: str = "g1"
+
+
 MotionCommand = (
     Annotated[Inspect, tyro.conf.subcommand("inspect")]
     | Annotated[Convert, tyro.conf.subcommand("convert")]
     | Annotated[Builtin, tyro.conf.subcommand("builtin")]
+    | Annotated[Sheet, tyro.conf.subcommand("sheet")]
 )
 
 
@@ -73,10 +96,12 @@ def clip_record(clip: MotionClip, spec) -> dict:
     }
 
 
-def run(cmd: Inspect | Convert | Builtin) -> int:
+def run(cmd: Inspect | Convert | Builtin | Sheet) -> int:
     spec = load_robot(cmd.robot)
     if isinstance(cmd, Inspect):
         return _inspect(cmd, spec)
+    if isinstance(cmd, Sheet):
+        return _sheet(cmd, spec)
     if isinstance(cmd, Convert):
         from ghost_jax.motion.formats import load_motion, save_canonical
         from ghost_jax.motion.kinematics import resample
@@ -117,4 +142,23 @@ def _inspect(cmd: Inspect, spec) -> int:
         print(f"{r['name'][:32]:32s} {r['frames']:7d} {r['fps']:6.1f} {r['duration_s']:7.2f} "
               f"{z:>13s}  {viol}")
     print(f"{len(records)} clip(s), {sum(r['frames'] for r in records)} frames")
+    return 0
+
+
+def _sheet(cmd: Sheet, spec) -> int:
+    from ghost_jax.eval.contact_sheet import contact_sheet
+    from ghost_jax.eval.video import NoGLBackend
+    from ghost_jax.motion.library import load_clips
+
+    (clip,) = load_clips(spec, [cmd.clip], fps=cmd.fps)
+    try:
+        image = contact_sheet(clip, spec, every=cmd.every, columns=cmd.columns, tile=cmd.tile,
+                              start_s=cmd.start, end_s=cmd.end)
+    except NoGLBackend as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    cmd.out.parent.mkdir(parents=True, exist_ok=True)
+    image.save(cmd.out)
+    print(f"wrote {cmd.out}: {image.width}x{image.height} px, {clip.name} "
+          f"({clip.duration:.2f} s) every {cmd.every:g} s")
     return 0
