@@ -26,7 +26,12 @@ from ghost_jax.eval.text_motion.data import (
     window_starts,
 )
 from ghost_jax.eval.text_motion.features import clip_bodies, frame_features, heading_yaw
-from ghost_jax.eval.text_motion.model import EncoderConfig, TrainConfig, info_nce
+from ghost_jax.eval.text_motion.model import (
+    EncoderConfig,
+    TextMotionEvaluator,
+    TrainConfig,
+    info_nce,
+)
 from ghost_jax.eval.text_motion.protocol import (
     ProtocolConfig,
     real_motion_generator,
@@ -243,7 +248,7 @@ def test_dual_encoder_separates_two_toy_classes(tmp_path):
                         kernel=3)
     windows = WindowConfig(fps=12.0, window_s=1.0)
     ev, hist = fit_evaluator(feats, seg, toy_embed(caps), np.array([0, 1]), ["a", "b"], enc,
-                             windows, TrainConfig(steps=150, batch_size=16, log_every=50,
+                             windows, TrainConfig(steps=90, batch_size=16, log_every=30,
                                                   learning_rate=3e-3), log=lambda s: None)
     assert hist[-1]["loss"] < hist[0]["loss"]
     test_feats, test_seg = _toy_classes(np.random.default_rng(1), 10)
@@ -279,7 +284,7 @@ def test_features_ignore_heading_and_position(g1):
     clip = make_builtin_clip(g1, "step_in_place", fps=20.0)
     turn = Rotation.from_euler("z", 1.1)
     moved = dataclasses.replace(
-        clip, root_pos=turn.apply(clip.root_pos) + [3.0, -2.0, 0.0],
+        clip, root_pos=turn.apply(clip.root_pos) + np.array([3.0, -2.0, 0.0]),
         root_quat=(turn * Rotation.from_quat(clip.root_quat[:, [1, 2, 3, 0]])).as_quat()[
             :, [3, 0, 1, 2]])
     f0 = frame_features(clip_bodies(g1, clip, 10.0))
@@ -332,14 +337,9 @@ def test_protocol_refuses_an_evaluator_trained_on_held_out_clips(g1):
 
     clips = builtin_clips(g1, fps=10.0)[:4]
     segs = [(c.name, 0.0, c.duration, (f"move {c.name}",), (f"do {c.name}",)) for c in clips]
-    rng = np.random.default_rng(0)
-    feats = rng.standard_normal((4, 10, 6 * len(g1.tracked_bodies) + 5)).astype(np.float32)
-    ev, _ = fit_evaluator(feats, np.arange(4), toy_embed(["a", "b", "c", "d"]), np.arange(4),
-                          [c.name for c in clips],
-                          EncoderConfig(embed_dim=8, text_hidden=(8,), motion_width=8,
-                                        motion_layers=1, kernel=3),
-                          WindowConfig(fps=10.0, window_s=1.0),
-                          TrainConfig(steps=2, batch_size=4, log_every=1), log=lambda s: None)
+    f = 6 * len(g1.tracked_bodies) + 5
+    ev = TextMotionEvaluator(None, jnp.zeros(f), jnp.ones(f), EncoderConfig(),
+                             WindowConfig(fps=10.0, window_s=1.0), tuple(c.name for c in clips))
     with pytest.raises(ValueError, match="trained on held-out clips"):
         run_protocol(g1, clips, segs, toy_embed, real_motion_generator(clips, segs, 10.0),
                      ProtocolConfig(num_folds=2), evaluator=ev, log=lambda s: None)

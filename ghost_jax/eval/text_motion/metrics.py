@@ -41,7 +41,6 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 
 import numpy as np
-from scipy import linalg
 from scipy.special import gammaln
 
 CONTACT_HEIGHT = 0.05  # m, sole site height below which a foot counts as in contact
@@ -109,15 +108,23 @@ def _check_sets(x: np.ndarray, y: np.ndarray, min_n: int) -> tuple[np.ndarray, n
     return x, y
 
 
+def _psd_sqrt(cov: np.ndarray) -> np.ndarray:
+    """Symmetric square root of a (d, d) PSD matrix (negative rounding eigenvalues clipped)."""
+    w, v = np.linalg.eigh(0.5 * (cov + cov.T))
+    return (v * np.sqrt(np.clip(w, 0.0, None))) @ v.T
+
+
 def frechet_distance(mu1: np.ndarray, cov1: np.ndarray, mu2: np.ndarray, cov2: np.ndarray
                      ) -> float:
-    """Fréchet distance of N(mu1, cov1) and N(mu2, cov2)."""
-    covmean = linalg.sqrtm(cov1 @ cov2)
-    if not np.all(np.isfinite(covmean)):  # singular product: regularise as the FID reference
-        eps = 1e-6 * np.eye(cov1.shape[0])
-        covmean = linalg.sqrtm((cov1 + eps) @ (cov2 + eps))
+    """Fréchet distance of N(mu1, cov1) and N(mu2, cov2).
+
+    ``Tr((Σ1 Σ2)^{1/2}) = Tr((Σ1^{1/2} Σ2 Σ1^{1/2})^{1/2})``, a symmetric PSD square root:
+    stable for the rank-deficient covariances of fewer samples than dimensions."""
+    s1 = _psd_sqrt(cov1)
+    cross = np.linalg.eigvalsh(s1 @ cov2 @ s1)
     diff = mu1 - mu2
-    value = diff @ diff + np.trace(cov1) + np.trace(cov2) - 2.0 * np.trace(np.real(covmean))
+    value = diff @ diff + np.trace(cov1) + np.trace(cov2) - 2.0 * np.sqrt(
+        np.clip(cross, 0.0, None)).sum()
     return float(max(value, 0.0))
 
 

@@ -170,7 +170,10 @@ def run_protocol(spec: RobotSpec, clips: Sequence[MotionClip], segments: Sequenc
     result = {
         "data": {"train_clips": len(train_clips), "test_clips": list(test_clips),
                  "test_segments": len(test), "queries": len(texts), "real_windows": len(real),
-                 "generated": len(gen), "window_frames": windows.window, "fps": windows.fps},
+                 "generated": len(gen), "window_frames": windows.window, "fps": windows.fps,
+                 "embed_dim": int(gen_emb.shape[1]),
+                 # FID's covariances have full rank only with more windows than dimensions.
+                 "fid_full_rank": bool(min(len(gen), len(real)) > gen_emb.shape[1])},
         "retrieval": {
             "generated": _recall(q_emb @ gen_emb.T, positives(gen_seg), ks),
             "real_matched": _recall(q_emb @ real_emb[matched].T, positives(real.segment[matched]),
