@@ -139,7 +139,9 @@ def test_bootstrap_interval_brackets_value():
     rng = np.random.default_rng(2)
     x, y = rng.standard_normal((100, 3)), rng.standard_normal((100, 3)) + 0.5
     out = M.bootstrap(M.fid, x, y, num_boot=50)
-    assert out["ci_low"] <= out["ci_high"] and out["value"] > 0.3
+    assert out["ci_low"] <= out["boot_mean"] <= out["ci_high"] and out["value"] > 0.3
+    # Resampling duplicates inflate FID: the bootstrap mean sits above the point estimate.
+    assert out["boot_mean"] > out["value"]
     with pytest.raises(M.MetricInputError, match="NaN"):
         M.fid(x, np.full_like(y, np.nan))
 

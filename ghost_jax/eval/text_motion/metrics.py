@@ -18,8 +18,10 @@ KID: the unbiased squared MMD with the cubic polynomial kernel ``k(x, y) = (x·y
   Unbiased, so it can be slightly negative.
 
 Bootstrap intervals: resample both sets with replacement ``num_boot`` times, recompute the
-  statistic, report the 2.5 and 97.5 percentiles beside the point estimate (FID's bootstrap
-  is biased upwards by the duplicates; the interval is for comparing runs, not a guarantee).
+  statistic, report the 2.5 and 97.5 percentiles and the mean of the resampled values beside
+  the point estimate. Duplicates in a resample inflate FID (and KID less so), so for FID the
+  interval can lie above the point estimate; ``boot_mean - value`` shows that bias. Compare
+  runs by intervals computed with the same set sizes.
 
 Diversity: the mean Euclidean distance between the embeddings of all unordered pairs of
   distinct motions (Guo et al. 2022 average 300 random pairs; this is the same expectation
@@ -159,13 +161,15 @@ def kid(x: np.ndarray, y: np.ndarray, num_subsets: int = 10, subset_size: int = 
 
 def bootstrap(stat: Callable[[np.ndarray, np.ndarray], float], x: np.ndarray, y: np.ndarray,
               num_boot: int = 200, seed: int = 0) -> dict[str, float]:
-    """``{"value", "ci_low", "ci_high"}``: ``stat(x, y)`` and the 95 % percentile interval of
-    ``stat`` over ``num_boot`` resamplings (with replacement) of both sets."""
+    """``{"value", "ci_low", "ci_high", "boot_mean"}``: ``stat(x, y)``, the 95 % percentile
+    interval and the mean of ``stat`` over ``num_boot`` resamplings (with replacement) of both
+    sets."""
     rng = np.random.default_rng(seed)
     boots = [stat(x[rng.integers(0, len(x), len(x))], y[rng.integers(0, len(y), len(y))])
              for _ in range(num_boot)]
     lo, hi = np.percentile(boots, [2.5, 97.5])
-    return {"value": float(stat(x, y)), "ci_low": float(lo), "ci_high": float(hi)}
+    return {"value": float(stat(x, y)), "ci_low": float(lo), "ci_high": float(hi),
+            "boot_mean": float(np.mean(boots))}
 
 
 def _mean_pair_distance(x: np.ndarray) -> float:

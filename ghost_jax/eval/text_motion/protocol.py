@@ -16,6 +16,8 @@ Protocol (``run_protocol``):
      identical chance level), and against all real held-out windows.
   5. FID, KID (bootstrap 95 % intervals) of generated vs all held-out real embeddings; the FID
      between two clip-disjoint halves of the real windows as the real-vs-real floor.
+     ``data.fid_full_rank`` is false when a set has no more windows than embedding dimensions
+     (FID's covariances are then rank-deficient: compare such FIDs only at equal sizes).
   6. Diversity (real and generated), multimodality (generated), foot skating and jerk of real
      and generated windows (evaluator-free).
 """
@@ -197,7 +199,8 @@ def real_motion_generator(clips: Sequence[MotionClip], segments: Sequence[Any], 
                           ) -> GenerateFn:
     """A reference ``generate``: for a text that is a caption (train or eval) of a segment, the
     real motion around that segment's centre, ``num_frames`` frames at ``fps`` long. Runs the
-    generation path of the protocol on real motion (its retrieval should reach the ceiling)."""
+    generation path of the protocol on real motion (its retrieval should reach the ceiling).
+    Deterministic: every sample of a text is the same window, so its multimodality is 0."""
     by_name = {c.name: c for c in clips}
     lookup: dict[str, Segment] = {}
     for seg in as_segments(segments):
