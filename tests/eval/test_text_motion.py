@@ -107,6 +107,14 @@ def test_fid_identical_sets_is_zero_and_matches_gaussian_closed_form():
     a = rng.standard_normal((3, 3))
     cov = a @ a.T + np.eye(3)
     assert M.frechet_distance(mu1, cov, mu2, cov) == pytest.approx(np.sum((mu1 - mu2) ** 2))
+    # Full covariances: parity with scipy's general matrix square root.
+    from scipy import linalg
+
+    b = rng.standard_normal((3, 3))
+    cov2 = b @ b.T + 0.5 * np.eye(3)
+    ref = (np.sum((mu1 - mu2) ** 2) + np.trace(cov + cov2)
+           - 2 * np.trace(np.real(linalg.sqrtm(cov @ cov2))))
+    assert M.frechet_distance(mu1, cov, mu2, cov2) == pytest.approx(ref, rel=1e-8)
     # From samples: converges to the closed form.
     xs = mu1 + s1 * rng.standard_normal((40000, 3))
     ys = mu2 + s2 * rng.standard_normal((40000, 3))
