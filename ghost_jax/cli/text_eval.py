@@ -18,7 +18,10 @@ from typing import Any
 from ghost_jax.motion.clip import MotionClip
 from ghost_jax.robots.spec import RobotSpec
 
-GeneratorLoader = Callable[[Path, RobotSpec], Callable[[list[str], int], list[MotionClip]]]
+# load_generator(run_dir, spec, fps) -> generate(texts, num_frames): ``num_frames`` frames at
+# ``fps`` (the evaluator's frame rate); the clips may have any fps but must last that long.
+GeneratorLoader = Callable[[Path, RobotSpec, float],
+                           Callable[[list[str], int], list[MotionClip]]]
 REAL_RUN = "real"
 
 
@@ -135,14 +138,14 @@ def run_train_text_evaluator(cmd: TrainTextEvaluator, embedder: Any = None,
     return 0
 
 
-def _no_loader(run_dir: Path, spec: RobotSpec):
+def _no_loader(run_dir: Path, spec: RobotSpec, fps: float):
     raise ValueError(f"{run_dir}: no text-to-motion run loader is wired into this command; "
                      "use --run real for the real-motion reference")
 
 
 def run_eval_text2motion(cmd: EvalText2Motion, load_generator: GeneratorLoader = _no_loader,
                          embedder: Any = None, segments: Sequence[Any] | None = None) -> int:
-    """Run the protocol; ``load_generator(run_dir, spec)`` turns a T2M run into ``generate``
+    """Run the protocol; ``load_generator(run_dir, spec, fps)`` turns a T2M run into ``generate``
     (``embedder`` and ``segments`` as in ``run_train_text_evaluator``)."""
     from ghost_jax.eval.text_motion import (
         ProtocolConfig,
@@ -161,7 +164,7 @@ def run_eval_text2motion(cmd: EvalText2Motion, load_generator: GeneratorLoader =
     if cmd.run == REAL_RUN:
         generate = real_motion_generator(clips, segments, evaluator.windows.fps)
     else:
-        generate = load_generator(Path(cmd.run), spec)
+        generate = load_generator(Path(cmd.run), spec, evaluator.windows.fps)
     cfg = ProtocolConfig(num_folds=split.get("num_folds", 5), test_fold=split.get("test_fold", 0),
                          split_seed=split.get("split_seed", 0),
                          samples_per_text=cmd.samples_per_text, num_boot=cmd.num_boot)

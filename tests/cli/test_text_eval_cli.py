@@ -15,7 +15,7 @@ from ghost_jax.cli.text_eval import (
     run_eval_text2motion,
     run_train_text_evaluator,
 )
-from ghost_jax.motion.builtin import BUILTIN_CLIPS
+from ghost_jax.motion.builtin import BUILTIN_CLIPS, make_builtin_clip
 
 
 def toy_embed(texts: list[str]) -> np.ndarray:
@@ -54,7 +54,25 @@ def test_train_then_eval_real_reference(tmp_path, capsys):
     assert result["data"]["queries"] == 3 and result["data"]["generated"] == 6
     assert "R@1" in capsys.readouterr().out
 
+    run_dir = tmp_path / "t2m"
+    run_dir.mkdir()
     other = tyro.cli(EvalText2Motion, args=[
-        "--run", str(tmp_path / "t2m"), "--evaluator", str(ev_dir), "--captions", "x.json"])
+        "--run", str(run_dir), "--evaluator", str(ev_dir), "--captions", "x.json",
+        "--samples-per-text", "2", "--num-boot", "5"])
     with pytest.raises(ValueError, match="no text-to-motion run loader"):
         run_eval_text2motion(other, embedder=toy_embed, segments=SEGMENTS)
+
+    asked = []
+
+    def load_generator(path, spec, fps):  # a "run" that always stands still
+        def generate(texts, num_frames):
+            asked.append((path, fps, len(texts), num_frames))
+            return [make_builtin_clip(spec, "stand") for _ in texts]
+        return generate
+
+    assert run_eval_text2motion(other, load_generator, embedder=toy_embed,
+                                segments=SEGMENTS) == 0
+    assert asked == [(run_dir, 10.0, 6, 10)]
+    stand = json.loads((run_dir / "eval_text2motion.json").read_text())
+    assert stand["physics"]["generated"]["skate_speed"] == pytest.approx(0.0, abs=1e-6)
+    assert stand["fid"]["value"] > 0.0

@@ -55,6 +55,8 @@ from ghost_jax.eval.text_motion.training import Log, embed_texts, train_evaluato
 from ghost_jax.motion.clip import MotionClip
 from ghost_jax.robots.spec import RobotSpec
 
+# generate(texts, num_frames) -> one MotionClip per text (joint space, any fps) lasting at least
+# num_frames frames at the evaluator's frame rate (``WindowConfig.fps``).
 GenerateFn = Callable[[list[str], int], list[MotionClip]]
 
 
