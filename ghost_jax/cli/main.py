@@ -32,7 +32,7 @@ from ghost_jax.runs import NonFiniteParams, UnusableCheckpoints
 
 @dataclasses.dataclass(frozen=True)
 class Motion:
-    """Inspect, convert and generate motion clips."""
+    """Inspect, convert, generate, render and retarget motion clips."""
 
     cmd: Annotated[motion.MotionCommand, tyro.conf.arg(name="")]
 

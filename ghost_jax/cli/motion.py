@@ -1,4 +1,4 @@
-"""``ghost-jax motion ...``: inspect, convert and write motion clips."""
+"""``ghost-jax motion ...``: inspect, convert, write, render and retarget motion clips."""
 
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ from typing import Annotated
 
 import tyro
 
+from ghost_jax.cli.retarget import Retarget, run_retarget
 from ghost_jax.motion.clip import MotionClip
 from ghost_jax.robots import load_robot
 
@@ -75,6 +76,7 @@ MotionCommand = (
     | Annotated[Convert, tyro.conf.subcommand("convert")]
     | Annotated[Builtin, tyro.conf.subcommand("builtin")]
     | Annotated[Sheet, tyro.conf.subcommand("sheet")]
+    | Annotated[Retarget, tyro.conf.subcommand("retarget")]
 )
 
 
@@ -96,7 +98,9 @@ def clip_record(clip: MotionClip, spec) -> dict:
     }
 
 
-def run(cmd: Inspect | Convert | Builtin | Sheet) -> int:
+def run(cmd: Inspect | Convert | Builtin | Sheet | Retarget) -> int:
+    if isinstance(cmd, Retarget):
+        return run_retarget(cmd)
     spec = load_robot(cmd.robot)
     if isinstance(cmd, Inspect):
         return _inspect(cmd, spec)
