@@ -31,7 +31,8 @@ class Play:
     """Play an exported policy (or a run directory) on one clip in CPU MuJoCo."""
 
     policy: Annotated[Path, tyro.conf.Positional]
-    """policy.npz / student.npz, or a teacher or student run directory (exported on the fly)."""
+    """policy.npz / student.npz, a teacher or student run directory (exported on the fly), or
+    a shipped policy's name (g1_teacher)."""
     motion: str = "stand"
     """A built-in clip name or a motion file."""
     motion_fps: float | None = None
@@ -95,11 +96,13 @@ def export_run(run_dir: Path, out: Path | None = None):
 
 
 def resolve_policy(policy_or_run: Path):
-    """A loaded ``PolicyFile`` (``StudentFile`` for a student) from a .npz, or from a run
-    directory (exported to a temp file)."""
+    """A loaded ``PolicyFile`` (``StudentFile`` for a student) from a .npz, from a run
+    directory (exported to a temp file), or from the name of a shipped policy
+    (``ghost_jax.pretrained``)."""
+    from ghost_jax import pretrained
     from ghost_jax.export import read_policy
 
-    path = Path(policy_or_run)
+    path = pretrained.resolve(policy_or_run)
     if path.is_dir():  # loaded whole, so the file goes with its folder; named by its run
         with tempfile.TemporaryDirectory(prefix="ghost_jax_export_") as tmp:
             pf = read_policy(export_run(path, Path(tmp) / "policy.npz").path)
