@@ -1,0 +1,224 @@
+"""``ghost-jax train text2motion`` and ``ghost-jax generate``: text -> motion latents -> clip."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+MAX_PROMPT_TOKENS = 128
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainText2Motion:
+    """Train the text -> motion-latent generator (latent diffusion, CFG, EMA) on captions."""
+
+    latent_run: Path
+    """Latent run directory (``ghost-jax train latent``) whose latents are generated."""
+    captions: Path
+    """Captions file (``ghost_jax/data/captions/captions.json`` schema)."""
+    out: Path
+    """Run directory (config.json, checkpoints/, metrics.csv, tb/)."""
+    motions: tuple[str, ...] = ()
+    """Motion files the captions index; empty: the latent run's motions."""
+    fps: float | None = None
+    """Frame rate of --motions files that carry none."""
+    steps: int = 20_000
+    """Gradient steps (rounded up to whole updates)."""
+    minutes: float | None = None
+    """Wall-clock budget of this call; checkpoints and stops (continue with --resume)."""
+    resume: bool = False
+    window: int = 100
+    """Latents per generated window (100 = 2 s at 50 Hz)."""
+    patch: int = 4
+    """Latents per transformer token."""
+    width: int = 128
+    depth: int = 4
+    heads: int = 4
+    diffusion_steps: int = 100
+    sample_steps: int = 10
+    """DDIM steps at generation (stored in the run)."""
+    max_prefix: int = 50
+    overlap: int = 25
+    """Known frames each continuation window (and a prompt switch) starts from."""
+    batch_size: int = 64
+    learning_rate: float = 2e-4
+    cond_drop: float = 0.1
+    """Probability of dropping the caption in training (classifier-free guidance)."""
+    ema_decay: float = 0.999
+    steps_per_update: int = 50
+    checkpoint_every: int = 10
+    seed: int = 0
+
+
+@dataclasses.dataclass(frozen=True)
+class Generate:
+    """Generate a kinematic motion clip (npz, optional video) from text with a text2motion run."""
+
+    run: Path
+    """text2motion run directory."""
+    text: str
+    """What the robot does, e.g. 'wave the right hand'."""
+    out: Path
+    """Clip file to write (canonical npz: loads like any motion file)."""
+    then: str | None = None
+    """A second prompt, switched to at --at seconds."""
+    at: float | None = None
+    """Seconds at which --then takes over."""
+    seconds: float = 4.0
+    """Length of the clip."""
+    guidance: float = 2.5
+    """Classifier-free guidance scale (0: unconditional, 1: conditional, > 1: stronger)."""
+    sample_steps: int | None = None
+    """DDIM steps (default: the run's)."""
+    seed: int = 0
+    video: Path | None = None
+    """Also render a kinematic preview (mp4, or .gif)."""
+    fast_render: bool = False
+    """No shadows or reflections (much faster with software OpenGL)."""
+    width: int = 640
+    height: int = 480
+    json: bool = False
+    """Print the summary as JSON."""
+
+
+def run_train_text2motion(cmd: TrainText2Motion, embedder: Any = None) -> int:
+    """Train; ``embedder`` (a ``TextEmbedder``) defaults to the project's text encoder."""
+    from ghost_jax.conditioning.text2motion.model import Text2MotionConfig
+    from ghost_jax.conditioning.text2motion.run import (
+        Text2MotionRunConfig,
+        default_embedder,
+        train_text2motion,
+    )
+    from ghost_jax.conditioning.text2motion.train import T2MTrainConfig
+
+    model = Text2MotionConfig(window=cmd.window, patch=cmd.patch, width=cmd.width,
+                              depth=cmd.depth, heads=cmd.heads,
+                              diffusion_steps=cmd.diffusion_steps, sample_steps=cmd.sample_steps,
+                              max_prefix=cmd.max_prefix, overlap=cmd.overlap)
+    model.check()  # before the text encoder loads
+    train = T2MTrainConfig(batch_size=cmd.batch_size, learning_rate=cmd.learning_rate,
+                           cond_drop=cmd.cond_drop, ema_decay=cmd.ema_decay,
+                           steps_per_update=cmd.steps_per_update)
+    cfg = Text2MotionRunConfig(latent_run=str(cmd.latent_run), captions=str(cmd.captions),
+                               model=model, train=train, motions=cmd.motions,
+                               motion_fps=cmd.fps, seed=cmd.seed, total_steps=cmd.steps,
+                               checkpoint_every=cmd.checkpoint_every, max_minutes=cmd.minutes)
+    embedder = default_embedder() if embedder is None else embedder
+    train_text2motion(cfg, cmd.out, embedder, resume=cmd.resume)
+    print(f"run directory: {cmd.out} (config.json, checkpoints/, metrics.csv, tb/)")
+    return 0
+
+
+def prompt_lengths(cmd: Generate, fps: float) -> tuple[list[str], list[int]]:
+    """The checked prompts and the control steps each covers; ValueError for bad flags."""
+    from ghost_jax.conditioning.text2motion.run import check_prompt_text
+
+    prompts = [check_prompt_text(cmd.text, "--text")]
+    total = round(cmd.seconds * fps)
+    if total < 4:
+        raise ValueError(f"--seconds {cmd.seconds}: need at least 4 control steps")
+    if (cmd.then is None) != (cmd.at is None):
+        raise ValueError("--then and --at go together: the second prompt and when it starts")
+    if cmd.then is None:
+        return prompts, [total]
+    prompts.append(check_prompt_text(cmd.then, "--then"))
+    switch = round(cmd.at * fps)
+    if not 0 < switch < total:
+        raise ValueError(f"--at {cmd.at}: must lie inside the clip (0, {cmd.seconds}) s")
+    return prompts, [switch, total - switch]
+
+
+def _encoder_check(prompts: list[str]) -> None:
+    """The text encoder's own token-limit check, where that module is installed."""
+    try:
+        from ghost_jax.conditioning.text import check_prompt
+    except ImportError:
+        return
+    for p in prompts:
+        check_prompt(p, MAX_PROMPT_TOKENS)
+
+
+def render_clip(clip: Any, spec: Any, path: Path, width: int, height: int,
+                fast: bool) -> tuple[Path, int]:
+    """A kinematic preview of ``clip`` (its qpos posed frame by frame); (path, frames)."""
+    import mujoco
+
+    from ghost_jax.eval.video import OffscreenRenderer, write_video
+
+    model = spec.mj_model()
+    data = mujoco.MjData(model)
+    renderer = OffscreenRenderer(model, width, height, fast=fast)
+    frames = []
+    try:
+        for q in clip.qpos():
+            data.qpos[:] = q
+            mujoco.mj_kinematics(model, data)
+            frames.append(renderer.render(data))
+    finally:
+        renderer.close()
+    return write_video(frames, path, clip.fps), len(frames)
+
+
+def summary_lines(summary: dict) -> list[str]:
+    lines = [f"wrote {summary['clip']}: {summary['frames']} frames at {summary['fps']:g} fps "
+             f"({summary['seconds']:.2f} s), prompts {json.dumps(summary['prompts'])}",
+             f"joint jerk inside the clip: median {summary['jerk_median']:.1f} rad/s^3, "
+             f"peak {summary['jerk_peak']:.1f}"]
+    for j in summary["switches"]:
+        lines.append(f"switch at {j['switch_frame'] / summary['fps']:.2f} s: peak jerk "
+                     f"{j['switch_peak']:.1f} rad/s^3 around it vs {j['within_peak']:.1f} peak "
+                     f"(median {j['within_median']:.1f}) within one prompt")
+    if summary.get("video"):
+        lines.append(f"wrote {summary['video']} (kinematic preview)")
+    return lines
+
+
+def run_generate(cmd: Generate, embedder: Any = None) -> int:
+    """Generate; ``embedder`` defaults to the project's text encoder."""
+    import jax
+    import numpy as np
+
+    from ghost_jax.conditioning.text2motion.run import (
+        check_prompt_text,
+        default_embedder,
+        generate,
+        load_text2motion_run,
+    )
+    from ghost_jax.conditioning.text2motion.sample import joint_jerk
+    from ghost_jax.motion.formats import save_canonical
+    from ghost_jax.robots import load_robot
+    from ghost_jax.runs import expect_kind
+
+    for text, flag in ((cmd.text, "--text"), (cmd.then, "--then")):
+        if flag == "--text" or text is not None:
+            check_prompt_text(text, flag)  # before anything loads
+    fps = float(expect_kind(cmd.run, "text2motion")["fps"])
+    prompts, lengths = prompt_lengths(cmd, fps)
+    if cmd.guidance < 0:
+        raise ValueError(f"--guidance {cmd.guidance}: must be >= 0")
+    _encoder_check(prompts)
+    run = load_text2motion_run(cmd.run)
+    embedder = default_embedder() if embedder is None else embedder
+    out = generate(run, embedder, prompts, lengths, jax.random.PRNGKey(cmd.seed), cmd.guidance,
+                   cmd.sample_steps, name=cmd.out.name.split(".")[0])
+    spec = load_robot(run.latent_config["robot"])
+    path = save_canonical(out.clip, cmd.out, spec)
+    jerk = joint_jerk(out.clip.joint_pos, out.clip.fps)
+    summary = {"clip": str(path), "frames": out.clip.num_frames, "fps": out.clip.fps,
+               "seconds": out.clip.num_frames / out.clip.fps, "prompts": prompts,
+               "jerk_median": float(np.median(jerk)), "jerk_peak": float(jerk.max()),
+               "switches": out.jerk, "video": None}
+    if cmd.video is not None:
+        from ghost_jax.eval.video import NoGLBackend
+
+        try:
+            summary["video"] = str(render_clip(out.clip, spec, cmd.video, cmd.width,
+                                               cmd.height, cmd.fast_render)[0])
+        except NoGLBackend as err:
+            print(f"error: {err}", file=sys.stderr)
+            return 2
+    print(json.dumps(summary, indent=1) if cmd.json else "\n".join(summary_lines(summary)))
+    return 0

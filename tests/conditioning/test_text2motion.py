@@ -1,0 +1,283 @@
+"""Text -> motion-latent generator: learning a two-caption toy set, CFG, EMA, crops, chains,
+jerk, and the run directory and CLI (train, refuse, resume, generate, prompt errors)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import zlib
+
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import tyro
+
+from ghost_jax.cli.text2motion import Generate, TrainText2Motion, run_generate
+from ghost_jax.cli.text2motion import run_train_text2motion as run_train
+from ghost_jax.conditioning.motion_ae import FeatureStats, MotionAETrainConfig
+from ghost_jax.conditioning.text2motion import (
+    MotionDenoiser,
+    SegmentTable,
+    T2MTrainConfig,
+    Text2MotionConfig,
+    build_table,
+    ema_update,
+    make_train,
+    plan_windows,
+    sample_window,
+    sample_windows,
+    switch_jerk,
+)
+from ghost_jax.conditioning.text2motion.captions import read_segments
+from ghost_jax.conditioning.text2motion.run import PromptError
+from ghost_jax.conditioning.text2motion.train import Data
+from ghost_jax.student.sampler import ddim_sample
+
+
+class BagOfWords:
+    """Deterministic toy sentence embedder: hashed bag of words, unit norm."""
+
+    dim = 16
+    name = "bag_of_words_test"
+
+    def embed(self, texts: list[str]) -> np.ndarray:
+        out = np.zeros((len(texts), self.dim), np.float32)
+        for i, text in enumerate(texts):
+            for word in text.lower().split():
+                out[i, zlib.crc32(word.encode()) % self.dim] += 1.0
+        return out / np.maximum(np.linalg.norm(out, axis=1, keepdims=True), 1e-6)
+
+
+# ------------------------------------------------------------------------ toy model (no data)
+L, T = 4, 16
+CFG = Text2MotionConfig(latent_dim=L, text_dim=8, window=T, patch=4, width=32, depth=1,
+                        heads=2, diffusion_steps=20, sample_steps=4, max_prefix=8, overlap=4)
+
+
+def _patterns() -> tuple[np.ndarray, np.ndarray]:
+    """Two 200-frame latent clips: around +1 and around −1, each with its own wiggle."""
+    t = np.arange(200)[:, None] / 50.0
+    k = np.arange(1, L + 1)[None, :]
+    return 1.0 + 0.3 * np.sin(2 * np.pi * t * k), -1.0 + 0.3 * np.cos(2 * np.pi * t * k)
+
+
+def _toy_table() -> SegmentTable:
+    return SegmentTable(seg_lo=jnp.array([0, 200]), seg_hi=jnp.array([200, 400]),
+                        clip_lo=jnp.array([0, 200]), clip_hi=jnp.array([200, 400]),
+                        row_segment=jnp.array([0, 1]), row_text=jnp.eye(8)[:2])
+
+
+@pytest.fixture(scope="module")
+def toy():
+    """A generator trained for 200 steps on caption 0 -> pattern A, caption 1 -> pattern B."""
+    a, b = _patterns()
+    data = Data(_toy_table(), jnp.asarray(np.concatenate([a, b]), jnp.float32))
+    train = T2MTrainConfig(batch_size=32, learning_rate=3e-3, warmup_steps=10,
+                           steps_per_update=50, ema_decay=0.9)
+    trainer = make_train(CFG, train)
+    state = jax.jit(trainer.init)(jax.random.PRNGKey(0),
+                                  FeatureStats(mean=jnp.zeros(L), std=jnp.ones(L)))
+    update = jax.jit(trainer.update)
+    losses = []
+    for _ in range(4):
+        state, metrics = update(state, data)
+        losses.append(float(metrics["loss"].mean()))
+    return trainer, state, losses
+
+
+def _nearest(samples: np.ndarray, clip: np.ndarray) -> np.ndarray:
+    """(B,) RMS distance of each window (B, T, L) to the closest window of ``clip``."""
+    wins = np.stack([clip[i : i + T] for i in range(len(clip) - T + 1)])
+    return np.sqrt(((wins[None] - samples[:, None]) ** 2).mean((2, 3))).min(1)
+
+
+def test_generator_learns_two_captions(toy):
+    trainer, state, losses = toy
+    assert losses[-1] < 0.5 * losses[0]
+    text = jnp.repeat(jnp.eye(8)[:2], 6, axis=0)  # 6 samples of caption 0, 6 of caption 1
+    z = np.asarray(jax.jit(lambda k: sample_window(
+        CFG, state.ema, trainer.sched, k, text, jnp.zeros((12, T, L)), jnp.zeros((12, T)),
+        2.0))(jax.random.PRNGKey(1)))
+    a, b = _patterns()
+    own = np.concatenate([_nearest(z[:6], a), _nearest(z[6:], b)])
+    other = np.concatenate([_nearest(z[:6], b), _nearest(z[6:], a)])
+    assert np.all(own < 0.4 * other), (own, other)
+
+
+def test_guidance_zero_is_unconditional_and_one_conditional(toy):
+    trainer, state, _ = toy
+    model = MotionDenoiser(CFG)
+    known = jnp.zeros((2, T, L)).at[:, :3].set(0.7)
+    mask = jnp.zeros((2, T)).at[:, :3].set(1.0)
+    text = jnp.eye(8)[:2]
+
+    def only(drop: bool):  # the sampler on one branch of the model, prefix kept by hand
+        def fn(x_t, t, _):
+            m = mask[..., None]
+            x0 = model.apply(state.ema, m * known + (1 - m) * x_t, t[:, 0], known, mask, text,
+                             jnp.full((2,), drop))
+            return m * known + (1 - m) * x0
+        return jax.jit(lambda k: ddim_sample(fn, trainer.sched, k, None, known.shape, 4))
+
+    guided = jax.jit(lambda k, g: sample_window(CFG, state.ema, trainer.sched, k, text, known,
+                                                mask, g))
+    key = jax.random.PRNGKey(3)
+    chex.assert_trees_all_close(guided(key, 0.0), only(True)(key), atol=1e-5)
+    chex.assert_trees_all_close(guided(key, 1.0), only(False)(key), atol=1e-5)
+    np.testing.assert_array_equal(np.asarray(guided(key, 2.0))[:, :3], np.float32(0.7))
+
+
+def test_ema_update_by_hand():
+    ema, net = {"w": jnp.array([1.0, -2.0])}, {"w": jnp.array([3.0, 2.0])}
+    # step 0: d = min(0.999, 1/10) = 0.1 -> 0.1·ema + 0.9·net
+    chex.assert_trees_all_close(ema_update(ema, net, 0, 0.999), {"w": jnp.array([2.8, 1.6])})
+    # step 990: d = min(0.999, 991/1000) = 0.991
+    chex.assert_trees_all_close(ema_update(ema, net, 990, 0.999),
+                                {"w": jnp.array([1.018, -1.964])}, atol=1e-6)
+    # step 10^6: d = decay = 0.5
+    chex.assert_trees_all_close(ema_update(ema, net, 10**6, 0.5), {"w": jnp.array([2.0, 0.0])})
+
+
+def test_windows_crop_inside_their_segment():
+    # clip 0: frames 0..29, segment [5, 25); clip 1: frames 30..37, segment [30, 38) (short)
+    table = SegmentTable(seg_lo=jnp.array([5, 30]), seg_hi=jnp.array([25, 38]),
+                         clip_lo=jnp.array([0, 30]), clip_hi=jnp.array([30, 38]),
+                         row_segment=jnp.array([0, 1]), row_text=jnp.eye(2))
+    latents = jnp.arange(38, dtype=jnp.float32)[:, None]  # latent = its frame index
+    text, x0, mask = jax.jit(sample_windows, static_argnums=(3, 4, 5))(
+        jax.random.PRNGKey(0), table, latents, 512, 10, 4, 0.5)
+    x0, mask, row = np.asarray(x0[..., 0]), np.asarray(mask), np.asarray(text).argmax(1)
+    k = mask.sum(1).astype(int)
+    assert set(np.unique(k)) == {0, 1, 2, 3, 4} and np.all(mask[:, :1] >= mask[:, 1:2])
+    first, after = x0[:, 0], x0[np.arange(len(k)), k]
+    long, short = row == 0, row == 1
+    assert np.all(first[long] >= 5 - k[long]) and np.all(first[long] >= 0)
+    assert np.all(after[long] >= 5) and np.all(x0[long, -1] <= 24)  # new frames in [5, 25)
+    assert np.all(np.diff(x0[long], axis=1) == 1)
+    # the short clip starts at its first frame and repeats its last latent (37)
+    np.testing.assert_array_equal(x0[short], np.minimum(30 + np.arange(10), 37)[None].repeat(
+        short.sum(), 0))
+
+
+def test_plan_windows_by_hand():
+    assert plan_windows([10], window=6, overlap=2) == [(0, 0, 0), (0, 6, 2)]
+    # prompt 0 covers 0..4; prompt 1 continues from its last 2 frames, then from its own
+    assert plan_windows([5, 7], window=6, overlap=2) == [(0, 0, 0), (1, 5, 2), (1, 9, 2)]
+
+
+def test_switch_jerk_finds_a_kink():
+    q = np.zeros((40, 2))
+    q[20:, 0] = 0.1 * np.arange(20)  # a velocity step at frame 20: jerk only next to it
+    j = switch_jerk(q, fps=50.0, switch=20, radius=3)
+    assert j["within_peak"] == pytest.approx(0.0, abs=1e-6)
+    assert j["within_median"] == pytest.approx(0.0, abs=1e-6)
+    assert j["switch_peak"] == pytest.approx(0.1 * 50.0**3)  # |Δ³q| = 0.1 at the kink
+
+
+# --------------------------------------------------------- run directory and CLI (built-ins)
+def _captions(path, spec):
+    from ghost_jax.motion.builtin import builtin_clips
+
+    frames = {c.name: c.num_frames for c in builtin_clips(spec)}
+    words = {"raise_arms": ["raise both arms", "lift the arms up", "arms go up overhead"],
+             "squat": ["squat down", "bend the knees low", "do a deep squat"]}
+    clips = {f"builtin/{name}": {
+        "source": "builtin", "licence": "Apache-2.0", "fps": 50.0, "frames": frames[name],
+        "segments": [{"start_s": 0.0, "end_s": (frames[name] - 1) / 50.0, "train": w,
+                      "eval": [w[0] + " slowly", "the robot does: " + w[1]]}]}
+        for name, w in words.items()}
+    clips["g1_moves/dance/not_in_library"] = {
+        "source": "x", "licence": "CC-BY-4.0", "fps": 60.0, "frames": 60,
+        "segments": [{"start_s": 0.0, "end_s": 1.0, "train": ["a", "b", "c"],
+                      "eval": ["d", "e"]}]}
+    path.write_text(json.dumps({"version": 1, "clips": clips}))
+    return path
+
+
+TRAIN_ARGS = ["--window", "16", "--patch", "4", "--width", "32", "--depth", "1", "--heads", "2",
+              "--diffusion-steps", "20", "--sample-steps", "4", "--max-prefix", "8",
+              "--overlap", "4", "--batch-size", "16", "--steps-per-update", "10",
+              "--checkpoint-every", "1", "--learning-rate", "1e-3"]
+
+
+@pytest.fixture(scope="module")
+def t2m_run(tmp_path_factory):
+    from ghost_jax.conditioning.latent_run import LatentRunConfig, train_latent
+    from ghost_jax.robots import load_robot
+
+    root = tmp_path_factory.mktemp("t2m")
+    cfg = LatentRunConfig(latent_dim=8, window=4, hidden=(32,),
+                          train=MotionAETrainConfig(steps=6, batch_size=32))
+    train_latent(cfg, root / "latent", log=lambda *_: None)
+    captions = _captions(root / "captions.json", load_robot("g1"))
+    args = ["--latent-run", str(root / "latent"), "--captions", str(captions),
+            "--out", str(root / "run"), "--steps", "20", *TRAIN_ARGS]
+    assert run_train(tyro.cli(TrainText2Motion, args=args), embedder=BagOfWords()) == 0
+    return root, args
+
+
+def _rows(run):
+    return list(csv.DictReader((run / "metrics.csv").open()))
+
+
+def test_table_matches_builtin_clips_and_skips_others(t2m_run):
+    from ghost_jax.conditioning.latent_run import library_of
+
+    root, _ = t2m_run
+    lib = library_of("g1", (), None)
+    table, report = build_table(read_segments(root / "captions.json"), lib, BagOfWords())
+    assert report["segments"] == 2 and report["rows"] == 6
+    assert report["unmatched"] == ["g1_moves/dance/not_in_library"]
+    clip = lib.clip_names.index("squat")
+    np.testing.assert_array_equal(np.asarray(table.clip_lo)[1], np.asarray(lib.clip_start)[clip])
+    np.testing.assert_allclose(np.linalg.norm(np.asarray(table.row_text), axis=1), 1.0,
+                               rtol=1e-6)
+
+
+def test_run_directory_refuses_and_resumes(t2m_run):
+    root, args = t2m_run
+    run = root / "run"
+    config = json.loads((run / "config.json").read_text())
+    assert config["kind"] == "text2motion" and config["model"]["latent_dim"] == 8
+    assert config["text_encoder"] == {"name": "bag_of_words_test", "dim": 16}
+    rows = _rows(run)
+    assert [int(r["iteration"]) for r in rows] == [10, 20]
+    assert all(np.isfinite(float(r["loss"])) and np.isfinite(float(r["held_out"]))
+               for r in rows)
+    with pytest.raises(ValueError, match="--resume"):
+        run_train(tyro.cli(TrainText2Motion, args=args), embedder=BagOfWords())
+    more = [a if a != "20" else "40" for a in args] + ["--resume"]
+    assert run_train(tyro.cli(TrainText2Motion, args=more), embedder=BagOfWords()) == 0
+    assert [int(r["iteration"]) for r in _rows(run)] == [10, 20, 30, 40]
+
+
+def test_generate_writes_a_clip_with_a_switch(t2m_run, tmp_path, capsys):
+    from ghost_jax.motion.formats import load_motion
+
+    root, _ = t2m_run
+    out = tmp_path / "gen.npz"
+    cmd = tyro.cli(Generate, args=["--run", str(root / "run"), "--text", "raise both arms",
+                                   "--then", "squat down", "--at", "0.6", "--seconds", "1.0",
+                                   "--out", str(out), "--json"])
+    assert run_generate(cmd, embedder=BagOfWords()) == 0
+    summary = json.loads(capsys.readouterr().out)
+    clip = load_motion(out)
+    assert clip.num_frames == 50 and clip.joint_pos.shape == (50, 29)
+    assert np.all(np.isfinite(clip.root_pos)) and np.all(np.isfinite(clip.joint_pos))
+    (switch,) = summary["switches"]
+    assert switch["switch_frame"] == 30 and np.isfinite(switch["switch_peak"])
+
+
+@pytest.mark.parametrize("flags, flag", [
+    (["--text", ""], "--text"), (["--text", "   "], "--text"),
+    (["--text", " ".join(["word"] * 65)], "--text"),
+    (["--text", "wave", "--then", " ", "--at", "1.0"], "--then"),
+])
+def test_bad_prompts_are_refused_before_anything_loads(tmp_path, flags, flag):
+    cmd = tyro.cli(Generate, args=["--run", str(tmp_path / "no_run"), "--out",
+                                   str(tmp_path / "x.npz"), *flags])
+    with pytest.raises(PromptError, match=flag):
+        run_generate(cmd, embedder=BagOfWords())
+    assert not (tmp_path / "x.npz").exists()
