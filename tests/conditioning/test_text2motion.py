@@ -253,16 +253,32 @@ def test_run_directory_refuses_and_resumes(t2m_run):
     assert [int(r["iteration"]) for r in _rows(run)] == [10, 20, 30, 40]
 
 
+def _has_gl() -> bool:
+    from ghost_jax.eval.video import NoGLBackend, gl_context
+
+    try:
+        gl_context(8, 8)[0].free()
+    except NoGLBackend:
+        return False
+    return True
+
+
 def test_generate_writes_a_clip_with_a_switch(t2m_run, tmp_path, capsys):
     from ghost_jax.motion.formats import load_motion
 
     root, _ = t2m_run
-    out = tmp_path / "gen.npz"
-    cmd = tyro.cli(Generate, args=["--run", str(root / "run"), "--text", "raise both arms",
-                                   "--then", "squat down", "--at", "0.6", "--seconds", "1.0",
-                                   "--out", str(out), "--json"])
-    assert run_generate(cmd, embedder=BagOfWords()) == 0
+    out, video = tmp_path / "gen.npz", tmp_path / "gen.gif"
+    args = ["--run", str(root / "run"), "--text", "raise both arms", "--then", "squat down",
+            "--at", "0.6", "--seconds", "1.0", "--out", str(out), "--json"]
+    gl = _has_gl()
+    if gl:
+        args += ["--video", str(video), "--width", "64", "--height", "48", "--fast-render"]
+    assert run_generate(tyro.cli(Generate, args=args), embedder=BagOfWords()) == 0
     summary = json.loads(capsys.readouterr().out)
+    if gl:
+        from PIL import Image
+
+        assert summary["video"] == str(video) and Image.open(video).n_frames == 50
     clip = load_motion(out)
     assert clip.num_frames == 50 and clip.joint_pos.shape == (50, 29)
     assert np.all(np.isfinite(clip.root_pos)) and np.all(np.isfinite(clip.joint_pos))

@@ -61,6 +61,7 @@ from ghost_jax.runs import (
     restore_newest,
     resume_config,
 )
+from ghost_jax.student.schedule import cosine_schedule
 
 KIND = "text2motion"
 
@@ -170,7 +171,9 @@ def train_text2motion(
     if resume and (run_dir / "config.json").exists():
         saved = dataclasses.replace(config_from_dict(expect_kind(run_dir, KIND)),
                                     total_steps=cfg.total_steps, max_minutes=cfg.max_minutes)
-        cfg = resume_config(saved, cfg, config_to_dict, log)
+        given = dataclasses.replace(cfg, model=dataclasses.replace(  # dims are derived
+            cfg.model, latent_dim=saved.model.latent_dim, text_dim=saved.model.text_dim))
+        cfg = resume_config(saved, given, config_to_dict, log)
     lib, ae, ae_params, _ = _latents(cfg)
     cfg = dataclasses.replace(cfg, model=dataclasses.replace(
         cfg.model, latent_dim=ae.latent_dim, text_dim=int(embedder.dim)))
@@ -280,7 +283,7 @@ def generate(
         raise ValueError(f"text encoder gives {embedder.dim}-d embeddings, the run was trained "
                          f"on {run.text_dim}-d ones")
     texts = np.asarray(embedder.embed(list(prompts)), np.float32)
-    sched = make_train(run.cfg.model, run.cfg.train).sched
+    sched = cosine_schedule(run.cfg.model.diffusion_steps)
     z_std, switches = generate_latents(run.cfg.model, run.net, sched, key, texts, lengths,
                                        guidance, num_steps)
     latents = np.asarray(run.stats.destandardize(jnp.asarray(z_std)))

@@ -79,16 +79,16 @@ def generate_latents(
 ) -> tuple[np.ndarray, list[int]]:
     """Standardised latents (sum(lengths), L) for prompt embeddings texts (P, D), prompt p
     covering ``lengths[p]`` frames, and the frames where prompts 2.. begin."""
-    sample = jax.jit(lambda k, e, kn, m: sample_window(cfg, net, sched, k, e, kn, m, guidance,
-                                                       num_steps))
+    sample = jax.jit(sample_window, static_argnums=(0, 8))
     total = int(sum(lengths))
     out = np.zeros((total, cfg.latent_dim), np.float32)
     for i, (p, start, known) in enumerate(plan_windows(lengths, cfg.window, cfg.overlap)):
         prefix = np.zeros((1, cfg.window, cfg.latent_dim), np.float32)
         prefix[0, :known] = out[start - known : start]
         mask = (np.arange(cfg.window) < known).astype(np.float32)[None]
-        w = np.asarray(sample(jax.random.fold_in(key, i), jnp.asarray(texts[p : p + 1]),
-                              jnp.asarray(prefix), jnp.asarray(mask)))[0]
+        w = np.asarray(sample(cfg, net, sched, jax.random.fold_in(key, i),
+                              jnp.asarray(texts[p : p + 1]), jnp.asarray(prefix),
+                              jnp.asarray(mask), guidance, num_steps))[0]
         stop = min(start + cfg.window - known, int(sum(lengths[: p + 1])))
         out[start:stop] = w[known : known + stop - start]
     switches = [int(s) for s in np.cumsum(lengths)[:-1]]
