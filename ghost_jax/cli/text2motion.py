@@ -8,6 +8,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 MAX_PROMPT_TOKENS = 128
 
 
@@ -221,4 +223,111 @@ def run_generate(cmd: Generate, embedder: Any = None) -> int:
             print(f"error: {err}", file=sys.stderr)
             return 2
     print(json.dumps(summary, indent=1) if cmd.json else "\n".join(summary_lines(summary)))
+    return 0
+
+
+@dataclasses.dataclass(frozen=True)
+class RunText:
+    """Drive a student in CPU MuJoCo from motion latents generated from text."""
+
+    text: str
+    """What the robot does, e.g. 'wave the right hand'."""
+    student: Path
+    """student.npz, or a student run directory (exported on the fly)."""
+    generator: Path
+    """text2motion run directory whose latent run the student was distilled with."""
+    then: str | None = None
+    at: float | None = None
+    seconds: float = 4.0
+    guidance: float = 2.5
+    sample_steps: int | None = None
+    seed: int = 0
+    out: Path | None = None
+    """Also save the generated kinematic clip (the student's reference) as npz."""
+    video: Path | None = None
+    """mp4 (or .gif) of the student with the generated motion as a translucent ghost."""
+    fps: float | None = None
+    fast_render: bool = False
+    ghost_offset: tuple[float, float, float] = (0.0, 1.0, 0.0)
+    width: int = 640
+    height: int = 480
+
+
+def student_on_generated(pf: Any, generated: Any) -> Any:
+    """A ``MujocoRunner`` of the student file ``pf`` whose reference is the generated clip and
+    whose latents are the generated ones (not the clip re-encoded)."""
+    from ghost_jax.eval import mujoco_sim
+
+    latents = np.asarray(generated.latents, np.float32)
+    if latents.shape[-1] != pf.latent_dim:
+        raise ValueError(f"the generator makes {latents.shape[-1]}-d latents, the student "
+                         f"reads {pf.latent_dim}-d ones")
+    runner = mujoco_sim.MujocoRunner(pf, mujoco_sim.motion_library([generated.clip], pf.robot))
+    if runner.lib.num_frames != latents.shape[0]:
+        raise ValueError(f"reference has {runner.lib.num_frames} frames, {latents.shape[0]} "
+                         "latents were generated")
+    runner.latents = latents
+    return runner
+
+
+def run_text(cmd: RunText, embedder: Any = None) -> int:
+    """Generate latents, then play the student on them; ``embedder`` as in ``run_generate``."""
+    import jax
+
+    from ghost_jax.cli.export import resolve_policy
+    from ghost_jax.conditioning.text2motion.run import (
+        check_prompt_text,
+        default_embedder,
+        generate,
+        load_text2motion_run,
+    )
+    from ghost_jax.export import StudentFile
+    from ghost_jax.runs import expect_kind
+
+    for text, flag in ((cmd.text, "--text"), (cmd.then, "--then")):
+        if flag == "--text" or text is not None:
+            check_prompt_text(text, flag)
+    gen_cmd = Generate(run=cmd.generator, text=cmd.text, out=Path("unused.npz"),
+                       then=cmd.then, at=cmd.at, seconds=cmd.seconds)
+    prompts, lengths = prompt_lengths(gen_cmd, float(expect_kind(cmd.generator,
+                                                                 "text2motion")["fps"]))
+    _encoder_check(prompts)
+    pf = resolve_policy(cmd.student)
+    if not isinstance(pf, StudentFile):
+        raise ValueError(f"{cmd.student}: a teacher policy; --student needs a student (it acts "
+                         "on latents)")
+    run = load_text2motion_run(cmd.generator)
+    source = pf.source.get("latent_run")
+    if source and Path(source).resolve() != Path(run.cfg.latent_run).resolve():
+        print(f"note: the student was distilled with latent run {source}, the generator makes "
+              f"latents of {run.cfg.latent_run}", file=sys.stderr)
+    embedder = default_embedder() if embedder is None else embedder
+    out = generate(run, embedder, prompts, lengths, jax.random.PRNGKey(cmd.seed), cmd.guidance,
+                   cmd.sample_steps, name="generated")
+    if cmd.out is not None:
+        from ghost_jax.motion.formats import save_canonical
+        from ghost_jax.robots import load_robot
+
+        print(f"wrote {save_canonical(out.clip, cmd.out, load_robot(pf.robot))}")
+    runner = student_on_generated(pf, out)
+    steps = int(runner.lib.clip_length[0]) - 1
+    if cmd.video is not None:
+        from ghost_jax.eval.video import NoGLBackend, record
+
+        try:
+            path, frames, rec = record(runner, 0, cmd.video, steps, cmd.fps, cmd.width,
+                                       cmd.height, cmd.ghost_offset, fast=cmd.fast_render)
+        except NoGLBackend as err:
+            print(f"error: {err}", file=sys.stderr)
+            return 2
+        print(f"wrote {path} ({frames} frames)")
+    else:
+        rec = runner.rollout(0, steps, stop_on_done=False)
+    term = rec["termination"] > 0
+    first = int(term.argmax()) + 1 if term.any() else None
+    alive = slice(0, first or len(rec["done"]))
+    mpkpe, mpjpe = rec["error/mpkpe"][alive].mean(), rec["error/mpjpe"][alive].mean()
+    print(f"{' | '.join(prompts)}: {len(rec['done'])} steps, E_mpkpe {mpkpe:.3f} m, E_mpjpe "
+          f"{mpjpe:.3f} rad" + (f" (to the termination at step {first}, {rec['cause']})"
+                                if first else ", no termination"))
     return 0

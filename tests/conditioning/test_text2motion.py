@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import json
+import re
 import zlib
 
 import chex
@@ -297,3 +298,57 @@ def test_bad_prompts_are_refused_before_anything_loads(tmp_path, flags, flag):
     with pytest.raises(PromptError, match=flag):
         run_generate(cmd, embedder=BagOfWords())
     assert not (tmp_path / "x.npz").exists()
+
+
+def _student_file(latent_run, tmp_path):
+    """An untrained (random) diffusion student file on the latent run's autoencoder."""
+    from ghost_jax.conditioning.latent_run import load_latent_run
+    from ghost_jax.envs import observations as O
+    from ghost_jax.envs.config import TrackingConfig
+    from ghost_jax.export import build_policy_file
+    from ghost_jax.export.numpy_student import StudentArch
+    from ghost_jax.export.student_file import build_student_file, save_student_file
+    from ghost_jax.nets import NetworkConfig, make_actor_critic
+    from ghost_jax.robots import load_robot
+    from ghost_jax.student.dagger import StudentConfig
+    from ghost_jax.student.denoiser import DiffusionStudent
+
+    spec, rng = load_robot("g1"), np.random.default_rng(0)
+
+    def rand(shapes, scale):
+        return jax.tree.map(lambda x: jnp.asarray(scale * rng.normal(size=x.shape),
+                                                  jnp.float32), shapes)
+
+    env_cfg = TrackingConfig(history=2, future_steps=(1,))
+    actor_spec = O.actor_spec(env_cfg, spec.num_joints)
+    net_cfg = NetworkConfig(kind="mlp", actor_hidden=(16,), critic_hidden=(8,))
+    network = make_actor_critic(net_cfg, actor_spec.size, 8, spec.num_joints)
+    teacher = build_policy_file(net_cfg, rand(jax.eval_shape(network.init, jax.random.PRNGKey(0)),
+                                              0.1), spec, env_cfg, actor_spec)
+    student = StudentConfig(kind="diffusion", history=2, width=16, depth=1, diffusion_steps=10,
+                            ddim_steps=2)
+    a = spec.num_joints
+    p = student.history * sum(O.proprio_sizes(a).values())
+    ae, ae_params = load_latent_run(latent_run)
+    variables = rand(jax.eval_shape(DiffusionStudent(a, width=16, depth=1).init,
+                                    jax.random.PRNGKey(0), jnp.zeros((1, a)),
+                                    jnp.zeros((1,), jnp.int32), jnp.zeros((1, ae.latent_dim)),
+                                    jnp.zeros((1, p))), 0.05)
+    sf = build_student_file(teacher, StudentArch.from_config(student, a), variables, ae,
+                            ae_params, 50.0, {"latent_run": str(latent_run)},
+                            history=student.history)
+    return save_student_file(sf, tmp_path / "student.npz")
+
+
+def test_run_text_drives_a_student_on_generated_latents(t2m_run, tmp_path, capsys):
+    from ghost_jax.cli.text2motion import RunText, run_text
+    from ghost_jax.motion.formats import load_motion
+
+    root, _ = t2m_run
+    args = ["--text", "squat down", "--student", str(_student_file(root / "latent", tmp_path)),
+            "--generator", str(root / "run"), "--seconds", "0.4", "--out",
+            str(tmp_path / "reference.npz")]
+    assert run_text(tyro.cli(RunText, args=args), embedder=BagOfWords()) == 0
+    out = capsys.readouterr().out
+    assert load_motion(tmp_path / "reference.npz").num_frames == 20
+    assert re.search(r"squat down: \d+ steps, E_mpkpe \d+\.\d+ m", out), out
