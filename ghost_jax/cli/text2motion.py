@@ -133,6 +133,15 @@ def prompt_lengths(cmd: Generate, fps: float) -> tuple[list[str], list[int]]:
     return prompts, [switch, total - switch]
 
 
+def _check_prompts(text: str, then: str | None) -> None:
+    """``PromptError`` for an empty or too long --text (or --then, when given)."""
+    from ghost_jax.conditioning.text2motion.run import check_prompt_text
+
+    check_prompt_text(text, "--text")
+    if then is not None:
+        check_prompt_text(then, "--then")
+
+
 def _encoder_check(prompts: list[str]) -> None:
     """The text encoder's own token-limit check, where that module is installed."""
     try:
@@ -181,10 +190,8 @@ def summary_lines(summary: dict) -> list[str]:
 def run_generate(cmd: Generate, embedder: Any = None) -> int:
     """Generate; ``embedder`` defaults to the project's text encoder."""
     import jax
-    import numpy as np
 
     from ghost_jax.conditioning.text2motion.run import (
-        check_prompt_text,
         default_embedder,
         generate,
         load_text2motion_run,
@@ -194,9 +201,7 @@ def run_generate(cmd: Generate, embedder: Any = None) -> int:
     from ghost_jax.robots import load_robot
     from ghost_jax.runs import expect_kind
 
-    for text, flag in ((cmd.text, "--text"), (cmd.then, "--then")):
-        if flag == "--text" or text is not None:
-            check_prompt_text(text, flag)  # before anything loads
+    _check_prompts(cmd.text, cmd.then)  # before anything loads
     fps = float(expect_kind(cmd.run, "text2motion")["fps"])
     prompts, lengths = prompt_lengths(cmd, fps)
     if cmd.guidance < 0:
@@ -276,7 +281,6 @@ def run_text(cmd: RunText, embedder: Any = None) -> int:
 
     from ghost_jax.cli.export import resolve_policy
     from ghost_jax.conditioning.text2motion.run import (
-        check_prompt_text,
         default_embedder,
         generate,
         load_text2motion_run,
@@ -284,9 +288,7 @@ def run_text(cmd: RunText, embedder: Any = None) -> int:
     from ghost_jax.export import StudentFile
     from ghost_jax.runs import expect_kind
 
-    for text, flag in ((cmd.text, "--text"), (cmd.then, "--then")):
-        if flag == "--text" or text is not None:
-            check_prompt_text(text, flag)
+    _check_prompts(cmd.text, cmd.then)
     gen_cmd = Generate(run=cmd.generator, text=cmd.text, out=Path("unused.npz"),
                        then=cmd.then, at=cmd.at, seconds=cmd.seconds)
     prompts, lengths = prompt_lengths(gen_cmd, float(expect_kind(cmd.generator,
