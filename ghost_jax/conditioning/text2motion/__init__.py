@@ -4,6 +4,13 @@ Captions (embedded by a ``TextEmbedder``) condition a DiT that denoises fixed wi
 latents (``model``); pairs come from captioned clip segments (``data``); training is one
 compiled update (``train``); sampling chains windows and switches prompts (``sample``); a run
 directory keeps it (``run``).
+
+Why fixed windows with a learned prefix rather than one long sequence or RePaint-style
+inpainting: captioned segments and requested clips have any length, and a prompt switch is a
+continuation from motion the new prompt did not make; training on windows whose first k
+frames are given (k = 0 half of the time) makes "start", "go on" and "switch" one operation
+that stays exact with few DDIM steps, where replacing known frames only at each step's noise
+level needs many steps to blend.
 """
 
 from ghost_jax.conditioning.text2motion.data import (
