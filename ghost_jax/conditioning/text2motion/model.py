@@ -19,10 +19,12 @@ Layout (P latents per token, N = T / P tokens)::
     per block: (shift, scale, gate) x 2 = Dense_0(SiLU(y))
                h ← h + gate_a · SelfAttention(LN(h)·(1 + scale_a) + shift_a)
                h ← h + gate_m · MLP(LN(h)·(1 + scale_m) + shift_m)
-    x0_hat = unpatch(Dense_0(LN(h)·(1 + scale_f) + shift_f))                    (T, L)
+    x0_hat = ConvT_0(LN(h)·(1 + scale_f) + shift_f)                             (T, L)
 
 Modulation and output layers start at zero (adaLN-Zero), so the untrained model predicts 0
-(the standardised mean) and each block starts as the identity.
+(the standardised mean) and each block starts as the identity. The output is a transposed
+convolution of stride P and kernel 2P: every frame mixes its token and a neighbour, so windows
+have no seam every P frames (a per-token Dense head gave the jerk a period of P frames).
 """
 
 from __future__ import annotations
@@ -148,9 +150,11 @@ class MotionDenoiser(nn.Module):
             h = DiTBlock(c.width, c.heads, name=f"block_{i}")(h, y)
         mod = nn.Dense(2 * c.width, kernel_init=_ZEROS, name="final_adaln")(nn.silu(y))
         shift, scale = jnp.split(mod, 2, axis=-1)
-        out = nn.Dense(c.patch * c.latent_dim, kernel_init=_ZEROS, name="out")(
-            _modulate(_norm("final_norm")(h), shift, scale))
-        return out.reshape(batch, frames, c.latent_dim)
+        h = _modulate(_norm("final_norm")(h), shift, scale)  # (B, N, W)
+        # Each token's kernel spans 2P frames, so neighbouring tokens share every frame.
+        out = nn.ConvTranspose(c.latent_dim, (2 * c.patch,), strides=(c.patch,),
+                               padding="SAME", kernel_init=_ZEROS, name="out")(h)
+        return out[:, :frames]
 
 
 def init_denoiser(cfg: Text2MotionConfig, key: jax.Array) -> dict:
