@@ -7,7 +7,7 @@ import json
 import sys
 import warnings
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
 import tyro
 
@@ -71,12 +71,25 @@ class Sheet:
     robot: str = "g1"
 
 
+@dataclasses.dataclass(frozen=True)
+class Split:
+    """Print the motion files of one part of a shipped split (one path per line), e.g.
+    ``--motions $(ghost-jax motion split g1_moves --root DATA/g1_moves)``."""
+
+    name: Annotated[str, tyro.conf.Positional]
+    """A shipped split (ghost_jax/data/splits/NAME.json)."""
+    root: Path
+    """The dataset folder that holds the split's <category>/<stem> files."""
+    part: Literal["train", "heldout"] = "train"
+
+
 MotionCommand = (
     Annotated[Inspect, tyro.conf.subcommand("inspect")]
     | Annotated[Convert, tyro.conf.subcommand("convert")]
     | Annotated[Builtin, tyro.conf.subcommand("builtin")]
     | Annotated[Sheet, tyro.conf.subcommand("sheet")]
     | Annotated[Retarget, tyro.conf.subcommand("retarget")]
+    | Annotated[Split, tyro.conf.subcommand("split")]
 )
 
 
@@ -98,9 +111,14 @@ def clip_record(clip: MotionClip, spec) -> dict:
     }
 
 
-def run(cmd: Inspect | Convert | Builtin | Sheet | Retarget) -> int:
+def run(cmd: Inspect | Convert | Builtin | Sheet | Retarget | Split) -> int:
     if isinstance(cmd, Retarget):
         return run_retarget(cmd)
+    if isinstance(cmd, Split):
+        from ghost_jax.motion.splits import load_split, split_paths
+
+        print("\n".join(str(p) for p in split_paths(load_split(cmd.name), cmd.root, cmd.part)))
+        return 0
     spec = load_robot(cmd.robot)
     if isinstance(cmd, Inspect):
         return _inspect(cmd, spec)

@@ -43,3 +43,17 @@ def test_missing_clip_and_bad_files(tmp_path):
             load_split(path=bad)
     with pytest.raises(FileNotFoundError, match="shipped"):
         load_split("nope")
+
+
+def test_cli_prints_a_part(tmp_path, capsys):
+    from ghost_jax.cli.main import main
+
+    split = load_split("g1_moves")
+    for key in split.heldout:
+        (tmp_path / key).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / f"{key}.csv.gz").write_bytes(b"")
+    assert main(["motion", "split", "g1_moves", "--root", str(tmp_path), "--part", "heldout"]) == 0
+    printed = capsys.readouterr().out.split()
+    assert printed == [str(tmp_path / f"{key}.csv.gz") for key in split.heldout]
+    assert main(["motion", "split", "g1_moves", "--root", str(tmp_path)]) == 2  # train missing
+    assert "not found" in capsys.readouterr().err
