@@ -52,9 +52,11 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--vae-steps", type=int, default=3000)
     ap.add_argument("--window", type=int, default=31)
     ap.add_argument("--horizon", type=int, default=50)
-    ap.add_argument("--hidden", type=int, nargs="+", default=[32, 32])
-    ap.add_argument("--horizon-samples", type=int, default=8)
-    ap.add_argument("--minutes", type=float, nargs=2, default=[25.0, 8.0],
+    ap.add_argument("--hidden", type=int, nargs="+", default=[16, 16])
+    ap.add_argument("--horizon-samples", type=int, default=4)
+    ap.add_argument("--batch-size", type=int, default=16)
+    ap.add_argument("--steps-per-update", type=int, default=25)
+    ap.add_argument("--minutes", type=float, nargs=2, default=[18.0, 6.0],
                     help="wall-clock budgets of the FLD and PAE training calls")
     ap.add_argument("--stride", type=int, default=25, help="frames between test segments")
     ap.add_argument("--runs", type=Path, default=Path("runs/fld_prediction"))
@@ -76,7 +78,8 @@ def main(argv: list[str] | None = None) -> dict:
         cfg = FLDRunConfig(
             checkpoint_every=1, window=args.window, hidden=tuple(args.hidden),
             motions=tuple(train_files), motion_fps=60.0, train=FLDTrainConfig(
-                horizon=horizon, steps=args.steps, steps_per_update=min(100, args.steps),
+                horizon=horizon, steps=args.steps, batch_size=args.batch_size,
+                steps_per_update=min(args.steps_per_update, args.steps),
                 horizon_samples=min(args.horizon_samples, horizon)))
         t0 = time.time()
         run_dir = args.runs / name.lower()
