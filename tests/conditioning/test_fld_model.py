@@ -121,3 +121,27 @@ def test_model_shapes():
     chex.assert_shape(model.decode(net, p), (4, H, 6))
     chex.assert_shape(model.propagate(net, p, jnp.arange(5)), (5, 4, H, 6))
     assert np.all(np.abs(np.asarray(p.phase)) <= 0.5)
+
+
+class _LatentIsOutput(PAE):
+    """A PAE whose encoder returns fixed parameters and whose decoder is the identity on the
+    latent curves (D = C), so the N-step loss can be worked out by hand."""
+
+    def parameters(self, net, x):
+        one = jnp.ones((x.shape[0], 1))
+        return PeriodicParams(f=one, a=2 * one, b=0.5 * one, phase=0 * one)
+
+    def decode(self, net, p):
+        return periodic_latent(p, time_grid(self.window, self.dt))
+
+
+def test_nstep_loss_worked_by_hand():
+    """H = 2, dt = 0.25, f = 1 Hz, a = 2, b = 0.5, φ = 0, targets 0 (3 frames, N = 2).
+    Window 0 decodes to 0.5 ∓ √2: mean square (2·0.25 + 2·2) / 2 = 2.25. Window 1 (phase +1/4)
+    to 0.5 + √2 twice: (0.5 + √2)² = 2.25 + √2. L = 4.5 + √2, times (w·std)²."""
+    model = _LatentIsOutput(num_features=1, window=2, channels=1, hidden=(1,), dt=0.25)
+    seq = jnp.zeros((1, 3, 1))
+    got = fld_loss(model, None, seq, jnp.array([3.0]), jnp.array([2.0]), horizon=2)
+    np.testing.assert_allclose(got, (4.5 + np.sqrt(2)) * 36.0, rtol=1e-5)
+    pae = fld_loss(model, None, seq[:, :2], jnp.array([1.0]), jnp.array([1.0]), horizon=1)
+    np.testing.assert_allclose(pae, 2.25, rtol=1e-5)
