@@ -30,6 +30,8 @@ from ghost_jax.conditioning.fld.model import PAE, PeriodicParams, advance
 from ghost_jax.conditioning.fld.train import FLDParams
 from ghost_jax.conditioning.motion_ae import FeatureStats, clip_windows
 
+FALLBACK_THRESHOLD = 1.0  # the report's k-step dynamics error bound (standardised units)
+
 
 @struct.dataclass
 class FLDEncoderParams:
@@ -109,7 +111,8 @@ def dynamics_error(model: PAE, params: FLDParams, sequence: jax.Array, steps: in
 
 
 def fallback_update(model: PAE, params: FLDParams, previous: PeriodicParams,
-                    elapsed: jax.Array, sequence: jax.Array, steps: int, threshold: float
+                    elapsed: jax.Array, sequence: jax.Array, steps: int,
+                    threshold: float = FALLBACK_THRESHOLD
                     ) -> tuple[PeriodicParams, jax.Array, jax.Array]:
     """The latent to track after a new window: ``(params, accepted (), error ())``.
 
