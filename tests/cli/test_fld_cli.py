@@ -47,6 +47,7 @@ def test_run_dir_and_resume(fld_run):
     assert enc.model == model
     for a, b in zip(jax.tree.leaves(params), jax.tree.leaves(enc_params.fld), strict=True):
         np.testing.assert_array_equal(a, b)
+    theta = load_theta(fld_run)  # rewritten by the resumed call
     np.testing.assert_allclose(enc_params.theta_mean, theta["mean"], rtol=1e-6)
 
 
