@@ -24,7 +24,7 @@ import tyro
 # stdout silenced. It comes first so that no subcommand's import chain (brax, nets, student)
 # imports MJX loudly and stdout stays clean for --json output.
 import ghost_jax.envs.physics  # noqa: F401
-from ghost_jax.cli import export, motion, student, train
+from ghost_jax.cli import export, fld, motion, student, train
 from ghost_jax.motion.clip import MotionFormatError
 from ghost_jax.robots.spec import RobotSpecError
 from ghost_jax.runs import NonFiniteParams, UnusableCheckpoints
@@ -44,8 +44,10 @@ GROUPS = {
     "train": {"teacher": (train.TrainTeacher, train.run_train),
               "sweep": (train.TrainSweep, train.run_train_sweep),
               "latent": (student.TrainLatent, student.run_train_latent),
-              "student": (student.TrainStudent, student.run_train_student)},
+              "student": (student.TrainStudent, student.run_train_student),
+              "fld": (fld.TrainFLD, fld.run_train_fld)},
     "student": {"eval": (student.EvalStudent, student.run_eval_student)},
+    "fld": {"inspect": (fld.FLDInspect, fld.run_fld_inspect)},
 }
 # Benchmarks live in experiments/ (not in the package); their own parsers take the arguments.
 BENCHMARKS = {

@@ -32,14 +32,11 @@ def clip_latents(model: PAE, params: FLDParams, lib: MotionLibrary, clip: int = 
 
 def plot_latents(latents: dict[str, np.ndarray], out: Path, title: str = "") -> Path:
     """Three panels (phase, frequency, amplitude) with one line per channel, as an image."""
-    try:
-        import matplotlib
+    import matplotlib
 
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError as err:  # not a core dependency
-        raise ImportError(f"{err}: the FLD plot needs matplotlib: install ghost_jax[plot]"
-                          ) from None
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
     fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
     for ax, key, label in zip(axes, ("phase", "f", "a"),
                               ("phase (cycles)", "frequency (Hz)", "amplitude"), strict=True):
