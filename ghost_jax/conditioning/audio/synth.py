@@ -6,7 +6,8 @@ body positions at the control rate), one *positive* puts its beats at b_i + e_i,
 jitter²) (a per-variant timing jitter of 0, 10 or 20 ms: a performer's looseness), and each
 *negative* puts them where the motion has none:
 
-* ``shifted``: b_i + Δ/2 with Δ the median inter-beat interval (every beat half-way between);
+* ``shifted``: b_i + Δ/4 with Δ the median inter-beat interval (a quarter beat late: not Δ/2,
+  which would put the off-beat hats on the motion's beats);
 * ``shuffled``: the inter-beat intervals in a random order from b_1 (same rhythm statistics);
 * ``tempo``: a metronomic grid at a tempo at least 25 % away from the clip's (60/Δ BPM), at a
   random phase.
@@ -171,7 +172,7 @@ def negative_beats(kind: str, beats: np.ndarray, duration_s: float,
     ibi = np.diff(beats)
     period = float(np.median(ibi)) if len(ibi) else 0.5
     if kind == "shifted":
-        out, info = beats + period / 2, {"shift_s": period / 2}
+        out, info = beats + period / 4, {"shift_s": period / 4}
     elif kind == "shuffled":
         out = beats[0] + np.concatenate([[0.0], np.cumsum(rng.permutation(ibi))])
         info = {}
@@ -236,6 +237,7 @@ def synthesize_pairs(clips: Sequence[tuple[str, str, np.ndarray]], fps: float, o
         if len(beats) < 2:
             raise ValueError(f"{motion}: {len(beats)} kinematic beats; need at least 2")
         for item in clip_items(name, beats, duration, cfg):
+            item["music_beats"] = np.round(item["music_beats"], 4)  # as the manifest keeps them
             audio, drawn = render_music(item["music_beats"], duration, item["seed"],
                                         cfg.sample_rate)
             fname = f"{name}_{item['kind']}{item['variant']}.wav"
@@ -250,8 +252,9 @@ def synthesize_pairs(clips: Sequence[tuple[str, str, np.ndarray]], fps: float, o
                                  "speed, Gaussian-smoothed (ghost_jax.eval.beats)",
                                  "smooth_s": SMOOTH_S},
                 "items": items}
-    (out / MANIFEST).write_text(json.dumps(manifest, indent=1))
-    return manifest
+    text = json.dumps(manifest, indent=1)
+    (out / MANIFEST).write_text(text)
+    return json.loads(text)
 
 
 def synthesize_motions(motions: Sequence[str], motion_fps: float | None, out: Path,
