@@ -74,10 +74,30 @@ class TrainAudio:
     resume: bool = False
 
 
+@dataclasses.dataclass(frozen=True)
+class Evaluate:
+    """Re-evaluate an audio run's held-out retrieval (rewrites its retrieval.json)."""
+
+    run_dir: Annotated[Path, tyro.conf.Positional]
+    pairs: Path | None = None
+    """Paired music folder with the run's clips (default: the run's own)."""
+    cache_dir: Path | None = None
+    """Audio feature cache (default: <pairs>/.features)."""
+
+
 AudioCommand = (
     Annotated[Features, tyro.conf.subcommand("features")]
     | Annotated[Synth, tyro.conf.subcommand("synth")]
+    | Annotated[Evaluate, tyro.conf.subcommand("eval")]
 )
+
+
+def _print_retrieval(result: dict) -> None:
+    held = result["held_out"]
+    print(f"held-out audio->motion retrieval ({held['queries']} queries, {held['gallery']} "
+          f"windows of {held['clips']} clips): "
+          + ", ".join(f"R@{k} {held[f'R@{k}']:.3f} (chance {held[f'chance@{k}']:.3f})"
+                      for k in (1, 5, 10)))
 
 
 def run_features(cmd: Features) -> int:
@@ -108,9 +128,22 @@ def run_synth(cmd: Synth) -> int:
     return 0
 
 
-def run(cmd: Features | Synth) -> int:
+def run_evaluate(cmd: Evaluate) -> int:
+    import json as _json
+
+    from ghost_jax.conditioning.audio.run import evaluate_run
+
+    pairs = cmd.pairs or Path(_json.loads((cmd.run_dir / "config.json").read_text())["pairs"])
+    cache = cmd.cache_dir if cmd.cache_dir is not None else pairs / ".features"
+    _print_retrieval(evaluate_run(cmd.run_dir, pairs, str(cache)))
+    return 0
+
+
+def run(cmd: Features | Synth | Evaluate) -> int:
     """``ghost-jax audio ...``."""
-    return run_features(cmd) if isinstance(cmd, Features) else run_synth(cmd)
+    if isinstance(cmd, Features):
+        return run_features(cmd)
+    return run_synth(cmd) if isinstance(cmd, Synth) else run_evaluate(cmd)
 
 
 def run_train_audio(cmd: TrainAudio) -> int:
@@ -127,10 +160,6 @@ def run_train_audio(cmd: TrainAudio) -> int:
                          checkpoint_every=cmd.checkpoint_every, max_minutes=cmd.minutes,
                          cache_dir=str(cache))
     _, _, result = train_audio(cfg, cmd.latent_run, cmd.pairs, cmd.out, resume=cmd.resume)
-    held = result["held_out"]
-    print(f"held-out audio->motion retrieval ({held['queries']} queries, {held['gallery']} "
-          f"windows of {held['clips']} clips): "
-          + ", ".join(f"R@{k} {held[f'R@{k}']:.3f} (chance {held[f'chance@{k}']:.3f})"
-                      for k in (1, 5, 10)))
+    _print_retrieval(result)
     print(f"run directory: {cmd.out} (config.json, checkpoints/, metrics.csv, retrieval.json)")
     return 0

@@ -41,7 +41,7 @@ def test_info_nce_3x3_same_clip_mask_by_hand():
     # tau = 1, logits = I. Windows 0 and 1 share a clip: each leaves the other out, so rows
     # 0, 1 see [1, 0] (-log e/(e+1) = log(1 + e^-1)) and row 2 sees [0, 0, 1] (log(1 + 2/e)).
     expected = (2 * np.log1p(np.exp(-1.0)) + np.log1p(2 * np.exp(-1.0))) / 3
-    loss, aux = info_nce(eye, eye, clip, 1.0)
+    _, aux = info_nce(eye, eye, clip, 1.0)
     np.testing.assert_allclose(aux["audio_to_motion"], expected, rtol=1e-6)
     np.testing.assert_allclose(aux["motion_to_audio"], expected, rtol=1e-6)
     unmasked, _ = info_nce(eye, eye, jnp.arange(3), 1.0)
@@ -67,7 +67,7 @@ def test_window_embedding():
     flat = (bins - bins.mean(1, keepdims=True)).reshape(2, 6)
     np.testing.assert_allclose(window_embedding(z, 5, center=True),
                                flat / np.linalg.norm(flat, axis=-1, keepdims=True), rtol=1e-5)
-    with pytest.raises(ValueError, match="need 2 or more"):
+    with pytest.raises(ValueError, match=r"need 2 or more"):
         window_embedding(z, 10, center=True)
 
 

@@ -48,7 +48,7 @@ def aist(tmp_path):
 def test_aistpp_music_id():
     assert aistpp_music_id(SEQ) == "mBR0"
     assert aistpp_music_id("gLH_sBM_cAll_d16_mLH2_ch03") == "mLH2"
-    with pytest.raises(DatasetError, match="no AIST\\+\\+ music id"):
+    with pytest.raises(DatasetError, match=r"no AIST\+\+ music id"):
         aistpp_music_id("dance_01")
 
 
@@ -65,9 +65,9 @@ def test_aistpp_layout(aist):
 
 def test_aistpp_errors(aist):
     (aist / "wav" / "mJB5.wav").unlink()
-    with pytest.raises(DatasetError, match="mJB5.wav is missing"):
+    with pytest.raises(DatasetError, match=r"mJB5.wav is missing"):
         aistpp_pairs(aist)
-    with pytest.raises(DatasetError, match="music: no such folder"):
+    with pytest.raises(DatasetError, match=r"music: no such folder"):
         aistpp_pairs(aist, music_dir="music")
     bad = aist / "motions" / "bad.pkl"
     bad.write_bytes(pickle.dumps({"smpl_poses": np.zeros((4, 70)), "smpl_trans": np.zeros((4, 3))}))
@@ -77,7 +77,7 @@ def test_aistpp_errors(aist):
     evil.write_bytes(pickle.dumps({"f": print}))
     with pytest.raises(DatasetError):
         load_aistpp_motion(evil)
-    with pytest.raises(DatasetError, match="no such keypoints file"):
+    with pytest.raises(DatasetError, match=r"no such keypoints file"):
         load_aistpp_keypoints(aist, "gJB_sFM_cAll_d07_mJB5_ch11")
 
 
@@ -95,10 +95,10 @@ def test_finedance_layout(tmp_path):
     np.testing.assert_array_equal(m["trans"], data[:, :3])
     assert m["poses"].shape == (20, 312)
     (tmp_path / "music_wav" / "002.wav").unlink()
-    with pytest.raises(DatasetError, match="002.wav is missing"):
+    with pytest.raises(DatasetError, match=r"002.wav is missing"):
         finedance_pairs(tmp_path)
     np.save(tmp_path / "motion" / "003.npy", np.zeros(5))
     with pytest.raises(DatasetError, match=r"003.npy: motion is \(5,\)"):
         load_finedance_motion(tmp_path / "motion" / "003.npy")
-    with pytest.raises(DatasetError, match="no such folder"):
+    with pytest.raises(DatasetError, match=r"no such folder"):
         finedance_pairs(tmp_path / "nowhere")

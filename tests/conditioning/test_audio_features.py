@@ -97,15 +97,15 @@ def test_cache_by_content_and_settings(tmp_path):
 
 
 def test_errors_name_the_file(tmp_path):
-    with pytest.raises(AudioError, match="missing.wav: no such audio file"):
+    with pytest.raises(AudioError, match=r"missing.wav: no such audio file"):
         load_audio(tmp_path / "missing.wav")
     junk = tmp_path / "junk.wav"
     junk.write_text("not audio")
-    with pytest.raises(AudioError, match="junk.wav: not a readable audio file"):
+    with pytest.raises(AudioError, match=r"junk.wav: not a readable audio file"):
         load_audio(junk)
     silent = tmp_path / "silent.wav"
     sf.write(str(silent), np.zeros(2 * SR, np.float32), SR)
-    with pytest.raises(AudioError, match="silent.wav: silent"):
+    with pytest.raises(AudioError, match=r"silent.wav: silent"):
         load_audio(silent)
     short = tmp_path / "short.wav"
     sf.write(str(short), _clicks(120.0, 0.5), SR)
@@ -115,13 +115,13 @@ def test_errors_name_the_file(tmp_path):
     y = _clicks(120.0, 2.0)
     y[100:110] = np.nan
     sf.write(str(nan), y, SR, subtype="FLOAT")
-    with pytest.raises(AudioError, match="nan.wav: 10 non-finite samples"):
+    with pytest.raises(AudioError, match=r"nan.wav: 10 non-finite samples"):
         load_audio(nan)
     ok = tmp_path / "ok.wav"
     sf.write(str(ok), _clicks(120.0, 2.0), SR)
     for bad in (0, -22050, 22051):
-        with pytest.raises(AudioError, match="ok.wav: sample_rate"):
+        with pytest.raises(AudioError, match=r"ok.wav: sample_rate"):
             load_audio(ok, AudioFeatureConfig(sample_rate=bad))
-    with pytest.raises(AudioError, match="sample_rate must be a positive integer"):
+    with pytest.raises(AudioError, match=r"sample_rate must be a positive integer"):
         load_audio(ok, AudioFeatureConfig(sample_rate=22050.5))  # type: ignore[arg-type]
     assert issubclass(AudioError, ValueError)

@@ -100,7 +100,7 @@ def test_negative_beats():
     grid, info = negative_beats("tempo", beats, 5.0, rng)
     assert abs(info["bpm"] - 100.0) >= 25.0  # the clip: median interval 0.6 s = 100 BPM
     np.testing.assert_allclose(np.diff(grid), 60.0 / info["bpm"])
-    with pytest.raises(ValueError, match="unknown negative kind"):
+    with pytest.raises(ValueError, match=r"unknown negative kind"):
         negative_beats("late", beats, 5.0, rng)
 
 
@@ -117,14 +117,14 @@ def test_synth_pairs_loader(pairs, tmp_path):
         ("fast", "positive")] * 2
     assert pos[0].music == out / "swing_positive0.wav" and str(pos[0].motion) == "swing.npz"
     assert len(synth_pairs(out, kinds=("shifted", "tempo"))) == 4
-    with pytest.raises(DatasetError, match="no manifest.json"):
+    with pytest.raises(DatasetError, match=r"no manifest.json"):
         read_manifest(tmp_path)
     (tmp_path / "manifest.json").write_text("{")
-    with pytest.raises(DatasetError, match="not valid JSON"):
+    with pytest.raises(DatasetError, match=r"not valid JSON"):
         read_manifest(tmp_path)
 
 
 def test_too_few_beats_is_refused(tmp_path):
     still = np.zeros((100, 2, 3))
-    with pytest.raises(ValueError, match="still.npz: 0 kinematic beats"):
+    with pytest.raises(ValueError, match=r"still.npz: 0 kinematic beats"):
         synthesize_pairs([("still", "still.npz", still)], FPS, tmp_path)

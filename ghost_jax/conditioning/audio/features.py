@@ -87,7 +87,7 @@ class AudioFeatureConfig:
     @property
     def hop(self) -> int:
         """Samples per feature frame."""
-        return int(round(self.sample_rate / self.fps))
+        return round(self.sample_rate / self.fps)
 
     @property
     def num_features(self) -> int:

@@ -214,13 +214,41 @@ def train_audio(cfg: AudioRunConfig, latent_run: Path, pairs_dir: Path, run_dir:
         mgr.wait_until_finished()
     if run_log.interrupted:
         raise KeyboardInterrupt
-    result = {"step": int(state.step),
-              "held_out": evaluate_retrieval(adapter, state.params, data, held_out, cfg.train,
-                                             fps),
-              "train_subset": evaluate_retrieval(adapter, state.params, data,
-                                                 train_clips[: len(held_out)], cfg.train, fps)}
-    (run_dir / "retrieval.json").write_text(json.dumps(result, indent=1))
+    result = write_retrieval(run_dir, adapter, state, data, cfg.train, fps, train_clips,
+                             held_out, pairs_dir)
     return adapter, state, result
+
+
+def write_retrieval(run_dir: Path, adapter: AudioAdapter, state: TrainState, data: PairedSet,
+                    cfg: AdapterTrainConfig, fps: float, train_clips: list[str],
+                    held_out: list[str], pairs_dir: Path) -> dict:
+    """Evaluate held-out clips and as many training clips; write ``retrieval.json``."""
+    result = {"step": int(state.step), "pairs": str(Path(pairs_dir).resolve()),
+              "held_out": evaluate_retrieval(adapter, state.params, data, held_out, cfg, fps),
+              "train_subset": evaluate_retrieval(adapter, state.params, data,
+                                                 train_clips[: len(held_out)], cfg, fps)}
+    (Path(run_dir) / "retrieval.json").write_text(json.dumps(result, indent=1))
+    return result
+
+
+def evaluate_run(run_dir: Path, pairs_dir: Path | None = None, cache_dir: str | None = None
+                 ) -> dict:
+    """Re-evaluate an audio run's newest checkpoint (on ``pairs_dir``, default the run's pairs:
+    the same clip names) and rewrite its ``retrieval.json``."""
+    adapter, state, config = load_audio_run(run_dir)
+    pairs_dir = Path(pairs_dir if pairs_dir is not None else config["pairs"])
+    manifest = read_manifest(pairs_dir)
+    pairs = synth_pairs(pairs_dir, kinds=("positive", *manifest["config"]["negatives"]))
+    missing = set(config["train_clips"] + config["held_out_clips"]) - {p.name for p in pairs}
+    if missing:
+        raise ValueError(f"{pairs_dir}: lacks the run's clips {', '.join(sorted(missing))}")
+    motions = list(dict.fromkeys(str(p.motion) for p in pairs))
+    latent_run = Path(config["latent_run"])
+    latents = clip_latents(latent_run, motions, manifest.get("motion_fps"))
+    fcfg = AudioFeatureConfig(**config["features"])
+    data = PairedSet(pairs, latents, fcfg, cache_dir)
+    return write_retrieval(run_dir, adapter, state, data, AdapterTrainConfig(**config["train"]),
+                           fcfg.fps, config["train_clips"], config["held_out_clips"], pairs_dir)
 
 
 def load_audio_run(run_dir: Path) -> tuple[AudioAdapter, TrainState, dict]:

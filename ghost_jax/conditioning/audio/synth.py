@@ -135,7 +135,7 @@ def render_music(beats: np.ndarray, duration_s: float, seed: int, sample_rate: i
     """
     rng = np.random.default_rng(seed)
     sr = sample_rate
-    out = np.zeros(int(round(duration_s * sr)))
+    out = np.zeros(round(duration_s * sr))
     timbre = str(rng.choice(TIMBRES))
     scale_name = str(rng.choice(sorted(SCALES)))
     root = int(rng.integers(57, 70))  # MIDI A3..A#4
@@ -147,10 +147,10 @@ def render_music(beats: np.ndarray, duration_s: float, seed: int, sample_rate: i
     degree = 0
     scale = SCALES[scale_name]
     for i, (b, e) in enumerate(zip(beats, ends, strict=True)):
-        at = int(round(b * sr))
+        at = round(b * sr)
         _add(out, kick(sr, rng) if i % 2 == 0 else snare(sr, rng), at,
              gains["kick"] if i % 2 == 0 else gains["snare"])
-        _add(out, hat(sr, rng), int(round(0.5 * (b + e) * sr)), gains["hat"])
+        _add(out, hat(sr, rng), round(0.5 * (b + e) * sr), gains["hat"])
         degree = int(np.clip(degree + rng.integers(-2, 3), -5, 9))
         octave, step = divmod(degree, len(scale))
         midi = root + 12 * octave + scale[step]
