@@ -12,18 +12,18 @@ import tyro
 
 pytest.importorskip("librosa")
 
-from ghost_jax.cli import audio as audio_cli  # noqa: E402
-from ghost_jax.conditioning import MotionAETrainConfig  # noqa: E402
-from ghost_jax.conditioning.audio.features import AudioFeatureConfig  # noqa: E402
-from ghost_jax.conditioning.audio.run import (  # noqa: E402
+from ghost_jax.cli import audio as audio_cli
+from ghost_jax.conditioning import MotionAETrainConfig
+from ghost_jax.conditioning.audio.features import AudioFeatureConfig
+from ghost_jax.conditioning.audio.run import (
     AudioRunConfig,
     evaluate_run,
     load_audio_run,
     split_clips,
     train_audio,
 )
-from ghost_jax.conditioning.audio.train import AdapterTrainConfig  # noqa: E402
-from ghost_jax.conditioning.latent_run import LatentRunConfig, train_latent  # noqa: E402
+from ghost_jax.conditioning.audio.train import AdapterTrainConfig
+from ghost_jax.conditioning.latent_run import LatentRunConfig, train_latent
 
 CLIPS = ("wave_right", "step_in_place")  # the built-in clips with 2+ kinematic beats
 QUIET = lambda *_: None  # noqa: E731
@@ -62,7 +62,7 @@ def test_split_clips_holds_out_whole_clips():
 
 
 def test_run_directory(made):
-    _, _, pairs, run, state, result = made
+    _, _, _, run, state, result = made
     config = json.loads((run / "config.json").read_text())
     assert config["kind"] == "audio" and config["adapter"]["layers"] == 1
     assert len(config["held_out_clips"]) == 1
@@ -86,7 +86,7 @@ def test_resume_reload_and_reevaluate(made):
     assert int(state.step) == 6
     rows = list(csv.DictReader((run / "metrics.csv").open()))
     assert [int(r["iteration"]) for r in rows] == [2, 4, 6]
-    adapter, loaded, config = load_audio_run(run)
+    adapter, loaded, _ = load_audio_run(run)
     assert int(loaded.step) == 6 and adapter.num_features == 16 + 3
     np.testing.assert_array_equal(np.asarray(loaded.params.stats.mean),
                                   np.asarray(state.params.stats.mean))
