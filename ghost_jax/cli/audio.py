@@ -61,6 +61,9 @@ class TrainAudio:
     window_s: float = 4.0
     """Window length (s; 2-5 s)."""
     hop_s: float = 1.0
+    """Stride of the evaluation windows (s)."""
+    crop_stride: int = 1
+    """Training crops start at every N-th control step (random crops)."""
     pool_frames: int = 5
     """Control steps averaged per bin of a window embedding."""
     held_out_fraction: float = 0.2
@@ -153,7 +156,8 @@ def run_train_audio(cmd: TrainAudio) -> int:
     train = AdapterTrainConfig(steps=cmd.steps, steps_per_update=cmd.steps_per_update,
                                batch_size=cmd.batch_size, learning_rate=cmd.learning_rate,
                                temperature=cmd.temperature, window_s=cmd.window_s,
-                               hop_s=cmd.hop_s, pool_frames=cmd.pool_frames)
+                               hop_s=cmd.hop_s, crop_stride=cmd.crop_stride,
+                               pool_frames=cmd.pool_frames)
     cache = cmd.cache_dir if cmd.cache_dir is not None else cmd.pairs / ".features"
     cfg = AudioRunConfig(width=cmd.width, layers=cmd.layers, heads=cmd.heads, train=train,
                          held_out_fraction=cmd.held_out_fraction, seed=cmd.seed,

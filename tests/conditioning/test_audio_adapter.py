@@ -17,7 +17,12 @@ from ghost_jax.conditioning.audio.adapter import (
     same_clip_mask,
     window_embedding,
 )
-from ghost_jax.conditioning.audio.train import AdapterTrainConfig, make_train, make_windows
+from ghost_jax.conditioning.audio.train import (
+    AdapterTrainConfig,
+    make_sequences,
+    make_train,
+    make_windows,
+)
 
 
 def test_info_nce_2x2_by_hand():
@@ -87,11 +92,11 @@ def test_adapter_is_an_encoder():
     assert isinstance(adapter, Encoder)
     params = adapter.init(jax.random.PRNGKey(0))
     x = jax.random.normal(jax.random.PRNGKey(1), (47, 7))
-    z = adapter.encode(params, x)
+    z = jax.jit(adapter.encode)(params, x)
     chex.assert_shape(z, (47, 5))
     chex.assert_tree_all_finite(z)
-    np.testing.assert_allclose(z[:20], adapter.apply_windows(params, x[:20]), rtol=1e-5,
-                               atol=1e-6)
+    np.testing.assert_allclose(z[:20], jax.jit(adapter.apply_windows)(params, x[:20]),
+                               rtol=1e-5, atol=1e-6)
 
 
 def _song(period: int, frames: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -128,3 +133,28 @@ def test_adapter_separates_two_songs():
         stats=state.params.stats), data.audio), 5, True)
     assert np.mean(clip[np.argmax(np.asarray(before @ data.motion.T), 1)] == clip) < 1.0
     assert len(origin) == len(clip) == 2 * len(range(0, 400 - 50 + 1, 10))
+
+
+def test_random_crops_match_their_slices():
+    rng = np.random.default_rng(1)
+    audio = [rng.standard_normal((30, 4)).astype(np.float32),
+             rng.standard_normal((22, 4)).astype(np.float32)]
+    latents = [rng.standard_normal((28, 3)).astype(np.float32),  # audio longer: cut to 28
+               rng.standard_normal((25, 3)).astype(np.float32)]
+    data = make_sequences(audio, latents, [0, 1], window=10, stride=2)
+    chex.assert_shape(data.audio, (28 + 22, 4))
+    # starts: 0, 2, ..., 18 in pair 0 (28 frames), then 28 + 0, 2, ..., 12 in pair 1 (22)
+    np.testing.assert_array_equal(data.starts, [*range(0, 19, 2), *(28 + np.arange(0, 13, 2))])
+    np.testing.assert_array_equal(data.clip, [0] * 10 + [1] * 7)
+    cfg = AdapterTrainConfig(pool_frames=5, center=True)
+    a, m, c = data.batch(jax.random.PRNGKey(0), 6, cfg)
+    chex.assert_shape((a, m, c), ((6, 10, 4), (6, 6), (6,)))
+    for i in range(6):
+        match = [k for k in range(data.starts.shape[0])
+                 if np.array_equal(np.asarray(a[i]), np.asarray(
+                     data.audio[int(data.starts[k]) : int(data.starts[k]) + 10]))]
+        assert len(match) == 1
+        start = int(data.starts[match[0]])
+        np.testing.assert_allclose(m[i], window_embedding(data.latents[start : start + 10],
+                                                          5, True), rtol=1e-5, atol=1e-6)
+        assert int(c[i]) == int(data.clip[match[0]])

@@ -37,6 +37,7 @@ from ghost_jax.conditioning.audio.train import (
     TrainState,
     embed_audio,
     init_state,
+    make_sequences,
     make_update,
     make_windows,
 )
@@ -170,12 +171,17 @@ def train_audio(cfg: AudioRunConfig, latent_run: Path, pairs_dir: Path, run_dir:
     data = PairedSet(pairs, latents, cfg.features, cfg.cache_dir)
     train_clips, held_out = split_clips(sorted({p.name for p in pairs}),
                                         cfg.held_out_fraction, cfg.seed)
-    _, (windows, _) = _windows(data, train_clips, cfg.train, fps)
+    idx = [i for i, p in enumerate(data.pairs) if p.name in train_clips and p.kind == "positive"]
+    ids = {c: k for k, c in enumerate(train_clips)}
+    windows = make_sequences([data.audio[i] for i in idx],
+                             [data.latents[str(data.pairs[i].motion)] for i in idx],
+                             [ids[data.pairs[i].name] for i in idx],
+                             round(cfg.train.window_s * fps), cfg.train.crop_stride)
     latent_dim = next(iter(latents.values())).shape[-1]
     adapter = AudioAdapter(num_features=cfg.features.num_features, latent_dim=latent_dim,
                            width=cfg.width, layers=cfg.layers, heads=cfg.heads,
                            chunk=round(cfg.train.window_s * fps))
-    log(f"{len(train_clips)} training clips ({windows.clip.shape[0]} windows), held out: "
+    log(f"{len(train_clips)} training clips ({windows.starts.shape[0]} crops), held out: "
         f"{', '.join(held_out)}")
     key_init, key_train = jax.random.split(jax.random.PRNGKey(cfg.seed))
     state = init_state(adapter, cfg.train, windows, key_init)

@@ -1,7 +1,8 @@
 """Training the audio adapter: windows of paired (audio features, motion latents), InfoNCE, Adam.
 
-``make_windows`` cuts each pair of equal-rate sequences into windows; the motion side is frozen,
-so its window embeddings are computed once. ``make_update(adapter, cfg, data)`` returns one
+``make_windows`` cuts each pair of equal-rate sequences into fixed windows (the motion side is
+frozen, so their embeddings are computed once); ``make_sequences`` keeps whole pairs for random
+crops (training). ``make_update(adapter, cfg, data)`` returns one
 jitted update (``steps_per_update`` Adam steps in a ``lax.scan``) and ``make_train`` the whole
 training as one function of a key, both pure: batches are drawn with replacement from the
 windows by the keys they are given.
@@ -39,7 +40,9 @@ class AdapterTrainConfig:
       batch_size: windows per step.
       learning_rate, weight_decay: AdamW.
       temperature: InfoNCE τ.
-      window_s, hop_s: window length and stride (s) at the control rate.
+      window_s, hop_s: window length, and stride (s) of the evaluation windows.
+      crop_stride: training crops may start at every crop_stride-th frame (random crops, so
+        the adapter cannot learn fixed windows by heart).
       pool_frames, center: the window embedding (``adapter.window_embedding``).
     """
 
@@ -51,17 +54,70 @@ class AdapterTrainConfig:
     temperature: float = 0.1
     window_s: float = 4.0
     hop_s: float = 1.0
+    crop_stride: int = 1
     pool_frames: int = 5
     center: bool = True
 
 
 @struct.dataclass
 class WindowData:
-    """Training windows: audio (N, W, F), motion embeddings (N, D), clip ids (N,) int32."""
+    """Fixed windows: audio (N, W, F), motion embeddings (N, D), clip ids (N,) int32."""
 
     audio: jax.Array
     motion: jax.Array
     clip: jax.Array
+
+    def batch(self, key: jax.Array, size: int, cfg: AdapterTrainConfig
+              ) -> tuple[jax.Array, jax.Array, jax.Array]:
+        """``size`` windows drawn with replacement: audio (B, W, F), motion (B, D), clip (B,)."""
+        idx = jax.random.randint(key, (size,), 0, self.clip.shape[0])
+        return self.audio[idx], self.motion[idx], self.clip[idx]
+
+
+@struct.dataclass
+class SequenceData:
+    """Whole pairs, concatenated, for random crops: audio (N, F), latents (N, L) frame by frame,
+    and the allowed window starts (M,) with their clip ids (M,); ``window`` frames per crop."""
+
+    audio: jax.Array
+    latents: jax.Array
+    starts: jax.Array
+    clip: jax.Array
+    window: int = struct.field(pytree_node=False)
+
+    def batch(self, key: jax.Array, size: int, cfg: AdapterTrainConfig
+              ) -> tuple[jax.Array, jax.Array, jax.Array]:
+        """``size`` crops at random allowed starts; the motion side embedded on the fly."""
+        idx = jax.random.randint(key, (size,), 0, self.starts.shape[0])
+
+        def crop(x: jax.Array, s: jax.Array) -> jax.Array:
+            return jax.lax.dynamic_slice_in_dim(x, s, self.window, axis=0)
+
+        starts = self.starts[idx]
+        audio = jax.vmap(crop, (None, 0))(self.audio, starts)
+        lat = jax.vmap(crop, (None, 0))(self.latents, starts)
+        return audio, window_embedding(lat, cfg.pool_frames, cfg.center), self.clip[idx]
+
+
+def make_sequences(audio: Sequence[np.ndarray], latents: Sequence[np.ndarray],
+                   clips: Sequence[int], window: int, stride: int = 1) -> SequenceData:
+    """Pairs as one ``SequenceData`` (each cut to its shorter side); a crop may start at every
+    ``stride``-th frame of a pair from which ``window`` frames fit."""
+    a_all, z_all, starts, ids, offset = [], [], [], [], 0
+    for a, z, c in zip(audio, latents, clips, strict=True):
+        n = min(len(a), len(z))
+        s = window_starts(n, window, stride)
+        a_all.append(a[:n])
+        z_all.append(z[:n])
+        starts.append(offset + s)
+        ids.append(np.full(len(s), c))
+        offset += n
+    if not sum(len(s) for s in starts):
+        raise ValueError(f"no pair is {window} frames long; shorten the window")
+    return SequenceData(audio=jnp.asarray(np.concatenate(a_all), jnp.float32),
+                        latents=jnp.asarray(np.concatenate(z_all), jnp.float32),
+                        starts=jnp.asarray(np.concatenate(starts), jnp.int32),
+                        clip=jnp.asarray(np.concatenate(ids), jnp.int32), window=window)
 
 
 class Window(NamedTuple):
@@ -107,6 +163,9 @@ def make_windows(audio: Sequence[np.ndarray], latents: Sequence[np.ndarray],
     return data, origin
 
 
+Data = WindowData | SequenceData
+
+
 class TrainState(NamedTuple):
     """Adapter parameters, optimiser state and the step count."""
 
@@ -119,7 +178,7 @@ def _optimizer(cfg: AdapterTrainConfig) -> optax.GradientTransformation:
     return optax.adamw(cfg.learning_rate, weight_decay=cfg.weight_decay)
 
 
-def init_state(adapter: AudioAdapter, cfg: AdapterTrainConfig, data: WindowData,
+def init_state(adapter: AudioAdapter, cfg: AdapterTrainConfig, data: Data,
                key: jax.Array) -> TrainState:
     """Fresh weights, with the audio feature stats of ``data``."""
     params = adapter.init(key).replace(stats=feature_stats(data.audio))
@@ -135,18 +194,17 @@ def adapter_loss(adapter: AudioAdapter, cfg: AdapterTrainConfig, net: dict,
     return info_nce(u, motion, clip, cfg.temperature)
 
 
-def _step(adapter: AudioAdapter, cfg: AdapterTrainConfig, data: WindowData,
+def _step(adapter: AudioAdapter, cfg: AdapterTrainConfig, data: Data,
           state: TrainState, key: jax.Array) -> tuple[TrainState, dict[str, jax.Array]]:
-    idx = jax.random.randint(key, (cfg.batch_size,), 0, data.clip.shape[0])
+    audio, motion, clip = data.batch(key, cfg.batch_size, cfg)
     grad_fn = jax.value_and_grad(functools.partial(adapter_loss, adapter, cfg), has_aux=True)
-    (loss, metrics), grads = grad_fn(state.params.net, state.params, data.audio[idx],
-                                     data.motion[idx], data.clip[idx])
+    (loss, metrics), grads = grad_fn(state.params.net, state.params, audio, motion, clip)
     updates, opt_state = _optimizer(cfg).update(grads, state.opt_state, state.params.net)
     params = state.params.replace(net=optax.apply_updates(state.params.net, updates))
     return TrainState(params, opt_state, state.step + 1), {"loss": loss, **metrics}
 
 
-def make_update(adapter: AudioAdapter, cfg: AdapterTrainConfig, data: WindowData
+def make_update(adapter: AudioAdapter, cfg: AdapterTrainConfig, data: Data
                 ) -> Callable[[TrainState, jax.Array], tuple[TrainState, dict]]:
     """``update(state, key) -> (state, metrics)``: ``steps_per_update`` steps, jitted; metrics
     are (steps_per_update,) arrays."""
@@ -159,7 +217,7 @@ def make_update(adapter: AudioAdapter, cfg: AdapterTrainConfig, data: WindowData
     return update
 
 
-def make_train(adapter: AudioAdapter, cfg: AdapterTrainConfig, data: WindowData
+def make_train(adapter: AudioAdapter, cfg: AdapterTrainConfig, data: Data
                ) -> Callable[[jax.Array], tuple[TrainState, dict]]:
     """``train(key) -> (state, metrics)``: all ``cfg.steps`` steps in one jitted scan."""
 
