@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -41,6 +42,28 @@ def bas_table(pairs: Path, cfg: AudioFeatureConfig, cache: Path) -> dict:
         for src, v in r.items():
             out[kind] |= {f"{src}_mean": float(np.mean(v)), f"{src}_std": float(np.std(v))}
     return out
+
+
+def held_out_by_step(run: Path, pairs: Path, cache: Path) -> list[dict]:
+    """Held-out R@k of every checkpoint the run kept (how retrieval moved during training)."""
+    import orbax.checkpoint as ocp
+
+    from ghost_jax.conditioning.audio.run import evaluate_retrieval, load_audio_run, run_paired_set
+    from ghost_jax.conditioning.audio.train import AdapterTrainConfig
+
+    adapter, state, config = load_audio_run(run)
+    data = run_paired_set(config, pairs, str(cache))
+    tcfg = AdapterTrainConfig(**config["train"])
+    fps = AudioFeatureConfig(**config["features"]).fps
+    rows = []
+    with ocp.CheckpointManager((run / "checkpoints").resolve()) as mgr:
+        for step in sorted(mgr.all_steps()):
+            restored = mgr.restore(step, args=ocp.args.StandardRestore(state))
+            r = evaluate_retrieval(adapter, restored.params, data, config["held_out_clips"],
+                                   tcfg, fps)
+            rows.append({"step": step, **{k: r[k] for k in ("R@1", "R@5", "R@10",
+                                                             "median_rank")}})
+    return rows
 
 
 def plot_clip(pairs: Path, clip: str, cfg: AudioFeatureConfig, cache: Path, out: Path,
@@ -99,6 +122,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=Path("experiments/results/audio_align.json"))
     parser.add_argument("--plot", type=Path, default=Path("experiments/results/audio_beats.png"))
     parser.add_argument("--clip", default=None, help="clip to plot (default: first held out)")
+    parser.add_argument("--train-command", default=None,
+                        help="the command that trained the run (recorded as given)")
+    argv = sys.argv[1:] if argv is None else argv
     args = parser.parse_args(argv)
     config = expect_kind(args.run, "audio")
     retrieval = json.loads((args.run / "retrieval.json").read_text())
@@ -107,7 +133,8 @@ def main(argv: list[str] | None = None) -> int:
     latent = json.loads((Path(config["latent_run"]) / "config.json").read_text())
     manifest = read_manifest(args.pairs)
     record = {
-        **provenance("experiments.audio_align", argv or []),
+        **provenance("experiments.audio_align", argv),
+        "train_command": args.train_command, "run_dir": str(args.run),
         "device": "2-core dev CPU",
         "versions": versions(["librosa", "soundfile", "flax", "optax"]),
         "data": {"motions": sorted({i["motion"] for i in manifest["items"]}),
@@ -118,6 +145,7 @@ def main(argv: list[str] | None = None) -> int:
         "adapter": config["adapter"], "train": config["train"],
         "held_out_clips": config["held_out_clips"],
         "retrieval": retrieval,
+        "held_out_by_step": held_out_by_step(args.run, args.pairs, cache),
         "bas": {"sigma_s": BAS_SIGMA_S, "over": "music beats", "fps": fcfg.fps,
                 "by_kind": bas_table(args.pairs, fcfg, cache)},
     }

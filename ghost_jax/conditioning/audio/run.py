@@ -243,6 +243,15 @@ def evaluate_run(run_dir: Path, pairs_dir: Path | None = None, cache_dir: str | 
     the same clip names) and rewrite its ``retrieval.json``."""
     adapter, state, config = load_audio_run(run_dir)
     pairs_dir = Path(pairs_dir if pairs_dir is not None else config["pairs"])
+    data = run_paired_set(config, pairs_dir, cache_dir)
+    fcfg = AudioFeatureConfig(**config["features"])
+    return write_retrieval(run_dir, adapter, state, data, AdapterTrainConfig(**config["train"]),
+                           fcfg.fps, config["train_clips"], config["held_out_clips"], pairs_dir)
+
+
+def run_paired_set(config: dict, pairs_dir: Path, cache_dir: str | None = None) -> PairedSet:
+    """The pairs of ``pairs_dir`` under an audio run's ``config`` (its latent run and
+    feature settings); they must hold the run's clips."""
     manifest = read_manifest(pairs_dir)
     pairs = synth_pairs(pairs_dir, kinds=("positive", *manifest["config"]["negatives"]))
     missing = set(config["train_clips"] + config["held_out_clips"]) - {p.name for p in pairs}
@@ -251,10 +260,7 @@ def evaluate_run(run_dir: Path, pairs_dir: Path | None = None, cache_dir: str | 
     motions = list(dict.fromkeys(str(p.motion) for p in pairs))
     latent_run = Path(config["latent_run"])
     latents = clip_latents(latent_run, motions, manifest.get("motion_fps"))
-    fcfg = AudioFeatureConfig(**config["features"])
-    data = PairedSet(pairs, latents, fcfg, cache_dir)
-    return write_retrieval(run_dir, adapter, state, data, AdapterTrainConfig(**config["train"]),
-                           fcfg.fps, config["train_clips"], config["held_out_clips"], pairs_dir)
+    return PairedSet(pairs, latents, AudioFeatureConfig(**config["features"]), cache_dir)
 
 
 def load_audio_run(run_dir: Path) -> tuple[AudioAdapter, TrainState, dict]:
