@@ -24,7 +24,7 @@ import tyro
 # stdout silenced. It comes first so that no subcommand's import chain (brax, nets, student)
 # imports MJX loudly and stdout stays clean for --json output.
 import ghost_jax.envs.physics  # noqa: F401
-from ghost_jax.cli import export, fld, motion, student, train
+from ghost_jax.cli import audio, export, fld, motion, student, train
 from ghost_jax.motion.clip import MotionFormatError
 from ghost_jax.robots.spec import RobotSpecError
 from ghost_jax.runs import NonFiniteParams, UnusableCheckpoints
@@ -37,7 +37,14 @@ class Motion:
     cmd: Annotated[motion.MotionCommand, tyro.conf.arg(name="")]
 
 
-SUBCOMMANDS = {"motion": Motion, "eval": train.Eval, "export": export.Export,
+@dataclasses.dataclass(frozen=True)
+class Audio:
+    """Audio features, synthetic paired music, and audio-run evaluation."""
+
+    cmd: Annotated[audio.AudioCommand, tyro.conf.arg(name="")]
+
+
+SUBCOMMANDS = {"motion": Motion, "audio": Audio, "eval": train.Eval, "export": export.Export,
                "play": export.Play}
 # Groups whose members each have their own dataclass: NAME MEMBER [ARGS...].
 GROUPS = {
@@ -45,7 +52,8 @@ GROUPS = {
               "sweep": (train.TrainSweep, train.run_train_sweep),
               "latent": (student.TrainLatent, student.run_train_latent),
               "student": (student.TrainStudent, student.run_train_student),
-              "fld": (fld.TrainFLD, fld.run_train_fld)},
+              "fld": (fld.TrainFLD, fld.run_train_fld),
+              "audio": (audio.TrainAudio, audio.run_train_audio)},
     "student": {"eval": (student.EvalStudent, student.run_eval_student)},
     "fld": {"inspect": (fld.FLDInspect, fld.run_fld_inspect)},
 }
@@ -82,6 +90,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
         if isinstance(cmd, Motion):
             return motion.run(cmd.cmd)
+        if isinstance(cmd, Audio):
+            return audio.run(cmd.cmd)
         if isinstance(cmd, export.Export | export.Play):
             return export.run(cmd)
         return train.run_eval(cmd)
