@@ -5,7 +5,8 @@ step, per column, the running maximum violation is updated and every env gets a 
 probability
 
     c_max_j ← τ·c_max_j + (1 − τ)·max(max_batch c_j⁺, 1e-6)   (the first batch sets it)
-    δ_ij = p_max_j·clip(c_ij⁺ / c_max_j, 0, 1)   if c_ij > 0, else 0
+    δ_ij = p_max_j·clip(c_ij⁺ / c_max_j, 0, 1)   if c_ij > 0, else 0   (soft column)
+    δ_ij = p_max_j                               if c_ij > 0, else 0   (hard column)
     δ_i  = max_j δ_ij
 
 (running max updated first, then used — as the reference code does). ``δ`` is used twice: it
@@ -40,7 +41,8 @@ def init_cat(num_constraints: int) -> CaTState:
 
 
 def cat_update(
-    state: CaTState, violations: jax.Array, p_max: Scalar | jax.Array, tau: Scalar = 0.95
+    state: CaTState, violations: jax.Array, p_max: Scalar | jax.Array, tau: Scalar = 0.95,
+    hard: bool | jax.Array = False,
 ) -> tuple[CaTState, jax.Array]:
     """Update the running maxima and compute each env's termination probability.
 
@@ -50,6 +52,9 @@ def cat_update(
       p_max: (M,) or scalar maximum termination probability per column (1 for hard
         constraints; see ``p_max_schedule`` / ``soft_p_max_schedule``).
       tau: Polyak factor of the running maximum.
+      hard: (M,) bool or a scalar: hard columns ignore the violation's size (CaT's boolean
+        constraints, e.g. LaCoLoco's foot force): any violation gives ``δ_ij = p_max_j``.
+        Their running max is still tracked (for logging).
 
     Returns:
       ``(new_state, delta)`` with delta (N,) in [0, max p_max].
@@ -59,7 +64,8 @@ def cat_update(
     running = jnp.where(state.initialized, tau * state.running_max + (1.0 - tau) * batch_max,
                         batch_max)
     running = jnp.maximum(running, MIN_RUNNING_MAX)
-    per_column = jnp.asarray(p_max) * jnp.clip(positive / running, 0.0, 1.0)
+    scale = jnp.where(jnp.asarray(hard), 1.0, jnp.clip(positive / running, 0.0, 1.0))
+    per_column = jnp.asarray(p_max) * scale
     delta = jnp.max(jnp.where(violations > 0, per_column, 0.0), axis=-1)
     return CaTState(running, jnp.ones((), bool)), delta
 

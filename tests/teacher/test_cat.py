@@ -81,3 +81,14 @@ def test_constraint_builders():
                             limit_violation(jnp.ones((2, 3)), 0.5)], axis=-1)
     _, delta = cat_update_jit(init_cat(cols.shape[1]), cols, 1.0, 0.95)
     assert delta.shape == (2,)
+
+
+def test_cat_update__hard_columns_ignore_violation_size():
+    state = CaTState(running_max=jnp.array([10.0, 10.0]), initialized=jnp.array(True))
+    violations = jnp.array([[0.5, 0.5], [-1.0, 0.0], [3.0, -2.0]])
+    hard = jnp.array([True, False])
+    _, delta = cat_update_jit(state, violations, 1.0, 0.5, hard)
+    # column 0 hard: any c > 0 gives p_max = 1; column 1 soft: 1·0.5/(0.5·10 + 0.5·0.5) < 1
+    np.testing.assert_allclose(delta, [1.0, 0.0, 1.0], rtol=1e-6)
+    _, delta = cat_update_jit(state, violations, jnp.array([0.1, 1.0]), 0.5, True)
+    np.testing.assert_allclose(delta, [1.0, 0.0, 0.1], rtol=1e-6)
