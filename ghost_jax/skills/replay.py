@@ -66,6 +66,9 @@ def replay_sample(buffer: ReplayBuffer, key: jax.Array, num: int,
       fallback: (num, X) returned instead while the buffer is still empty (ASE uses the
         current agent samples then).
     """
+    if fallback.shape != (num, buffer.data.shape[1]):
+        raise ReplayError(f"replay fallback must be ({num}, {buffer.data.shape[1]}), got "
+                          f"{fallback.shape}")
     filled = jnp.minimum(buffer.count, buffer.capacity)
     index = jax.random.randint(key, (num,), 0, jnp.maximum(filled, 1))
     return jnp.where(filled > 0, buffer.data[index], fallback)
