@@ -83,7 +83,7 @@ def _hand_drail(a_scale: float, draws: int, kind: str = "airl"):
 def test_drail__zero_network_gives_chance_loss_and_rewards():
     disc, params, _ = _hand_drail(0.0, draws=1)
     x = jnp.ones((4, 3))
-    loss, m = jax.jit(disc.loss)(params, x, -x, jax.random.PRNGKey(1))
+    loss, _ = jax.jit(disc.loss)(params, x, -x, jax.random.PRNGKey(1))
     np.testing.assert_allclose(loss, 2.0 * np.log(2.0), rtol=1e-6)  # ℓ = 0 on both halves
     np.testing.assert_allclose(jax.jit(disc.prob)(params, x, jax.random.PRNGKey(2)), 0.5,
                                atol=1e-6)

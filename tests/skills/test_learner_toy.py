@@ -76,7 +76,7 @@ def test_learner__separates_toy_and_encoder_recovers_latent(kind):
 
 
 def test_drail_reward__k_draws_lower_variance_than_one():
-    disc, _, state, _ = _train("drail")
+    _, _, state, _ = _train("drail")
     points = jnp.concatenate([expert_ring(jax.random.PRNGKey(1), 32),
                               agent_blob(jax.random.PRNGKey(2), 0.5 * jnp.ones((32, 2)))])
 
