@@ -75,9 +75,14 @@ class VmfEncoder:
     input_size: int
 
 
-def normalize(v: jax.Array, eps: float = 1e-12) -> jax.Array:
-    """Rows of ``v (..., d)`` scaled to unit norm."""
-    return v / jnp.maximum(jnp.linalg.norm(v, axis=-1, keepdims=True), eps)
+def normalize(v: jax.Array, eps: float = 1e-6) -> jax.Array:
+    """Rows of ``v (..., d)`` scaled to unit norm (norms below ``eps`` divide by ``eps``).
+
+    The squared norm is clamped, not the norm: ``‖v‖``'s gradient is 0/0 at v = 0 (an encoder
+    output of exactly zero, e.g. a zero input at initialisation, would give NaN gradients).
+    """
+    squared = jnp.sum(v * v, axis=-1, keepdims=True)
+    return v * jax.lax.rsqrt(jnp.maximum(squared, eps * eps))
 
 
 def encoder_reward(mu_q: jax.Array, z: jax.Array, scale: float = 1.0) -> jax.Array:

@@ -7,9 +7,11 @@ p_max = 0.1·min(env_steps/30 000, 1)):
     r = w_D·cat(r_D, δ) + w_E·cat(r_E, δ),   cat(r, δ) = r·(1 − δ) for r > 0 (else r)
 
 (``ghost_jax.teacher.cat.cat_reward``; LaCoLoco's r_D and r_E are both ≥ 0, so both are scaled
-by 1 − δ). The update takes one optax step of the discriminator (expert vs. agent, the agent
-half mixed with replayed agent samples) and one of the encoder (on the agent transitions and
-their latents), then stores the agent transitions in the replay buffer.
+by 1 − δ). ``SkillLearner.update`` takes one optax step of the discriminator (expert vs. agent, the
+agent half mixed with as many replayed agent samples) and one of the encoder (on the agent
+transitions and their latents). ``SkillLearner.store`` puts a rollout's agent transitions into
+the replay buffer: call it once per rollout, after that rollout's mini-epochs (ASE's
+``_store_replay_amp_obs``), not per minibatch, or each sample is stored once per minibatch.
 """
 
 from __future__ import annotations
@@ -130,12 +132,19 @@ class SkillLearnerState:
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class SkillLearner:
-    """``init(key) -> state``; ``update(state, expert (B_e, X), agent (B, X), z (B, d), key)
-    -> (state, metrics)``; both pure and jittable (hashable by identity)."""
+    """Pure, jittable functions of the learner (hashable by identity).
+
+    Attributes:
+      init: ``key -> state``.
+      update: ``(state, expert (B_e, X), agent (B, X), z (B, d), key) -> (state, metrics)``.
+      store: ``(state, agent (N, X), key) -> state``, the rollout into the replay buffer
+        (a no-op without replay).
+    """
 
     init: Callable[[jax.Array], SkillLearnerState]
     update: Callable[[SkillLearnerState, jax.Array, jax.Array, jax.Array, jax.Array],
                      tuple[SkillLearnerState, Metrics]]
+    store: Callable[[SkillLearnerState, jax.Array, jax.Array], SkillLearnerState]
 
 
 def make_skill_learner(disc: Discriminator, encoder: VmfEncoder, cfg: SkillUpdateConfig
@@ -164,7 +173,7 @@ def make_skill_learner(disc: Discriminator, encoder: VmfEncoder, cfg: SkillUpdat
         chex.assert_axis_dimension(agent, 1, width)
         chex.assert_axis_dimension(z, 1, encoder.config.latent_size)
         chex.assert_equal_shape_prefix([agent, z], 1)
-        key_replay, key_disc, key_keep = jax.random.split(key, 3)
+        key_replay, key_disc = jax.random.split(key)
         agent_half = agent
         if cfg.use_replay:
             replayed = replay_sample(state.replay, key_replay, agent.shape[0], agent)
@@ -177,12 +186,9 @@ def make_skill_learner(disc: Discriminator, encoder: VmfEncoder, cfg: SkillUpdat
             state.enc_params, agent, z)
         enc_updates, enc_opt_state = enc_opt.update(enc_grad, state.enc_opt_state,
                                                     state.enc_params)
-        replay = state.replay
-        if cfg.use_replay:
-            replay = replay_insert(replay, agent, key_keep, cfg.replay_keep_prob)
         new_state = SkillLearnerState(
             optax.apply_updates(state.disc_params, disc_updates), disc_opt_state,
-            optax.apply_updates(state.enc_params, enc_updates), enc_opt_state, replay,
+            optax.apply_updates(state.enc_params, enc_updates), enc_opt_state, state.replay,
             state.step + 1)
         metrics = {**{f"disc/{k}": v for k, v in disc_metrics.items()},
                    **{f"enc/{k}": v for k, v in enc_metrics.items()},
@@ -190,4 +196,12 @@ def make_skill_learner(disc: Discriminator, encoder: VmfEncoder, cfg: SkillUpdat
                    "enc/grad_norm": optax.global_norm(enc_grad)}
         return new_state, metrics
 
-    return SkillLearner(init, update)
+    def store(state: SkillLearnerState, agent: jax.Array, key: jax.Array) -> SkillLearnerState:
+        chex.assert_rank(agent, 2)
+        chex.assert_axis_dimension(agent, 1, width)
+        if not cfg.use_replay:
+            return state
+        return state.replace(replay=replay_insert(state.replay, agent, key,
+                                                  cfg.replay_keep_prob))
+
+    return SkillLearner(init, update, store)

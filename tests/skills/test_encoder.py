@@ -70,3 +70,11 @@ def test_encoder_config_errors():
     loss = jax.jit(lambda p: enc.loss(p, x, z)[0])
     stepped = jax.tree.map(lambda p, g: p - 0.05 * g, params, jax.jit(jax.grad(loss))(params))
     assert float(loss(stepped)) < float(loss(params))
+
+
+def test_encoder__zero_output_has_finite_gradient():
+    enc = make_encoder(EncoderConfig(hidden=(4,), latent_size=3), 2)
+    params = jax.jit(enc.init)(jax.random.PRNGKey(0))
+    z = jnp.array([[1.0, 0.0, 0.0]])
+    grad = jax.jit(jax.grad(lambda p: enc.loss(p, jnp.zeros((1, 2)), z)[0]))(params)
+    assert all(bool(jnp.all(jnp.isfinite(g))) for g in jax.tree.leaves(grad))

@@ -41,7 +41,9 @@ def _train(kind: str):
     def step(state, key):
         key_e, key_z, key_a, key_u = jax.random.split(key, 4)
         z = sample_latents(key_z, BATCH, 2)
-        return learner.update(state, expert_ring(key_e, BATCH), agent_blob(key_a, z), z, key_u)
+        agent = agent_blob(key_a, z)
+        state, metrics = learner.update(state, expert_ring(key_e, BATCH), agent, z, key_u)
+        return learner.store(state, agent, jax.random.fold_in(key_u, 1)), metrics
 
     @jax.jit
     def train(key):

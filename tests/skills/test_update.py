@@ -73,3 +73,26 @@ def test_learner__checks_widths_and_configs():
     with pytest.raises(AssertionError):  # z has 3 columns, the latent 2
         learner.update(state, jnp.zeros((4, 3)), jnp.zeros((4, 3)), jnp.zeros((4, 3)),
                        jax.random.PRNGKey(1))
+
+
+def test_learner__store_fills_replay_and_update_mixes_it():
+    disc = make_discriminator(GanConfig(hidden=(4,)), 3)
+    enc = make_encoder(EncoderConfig(hidden=(4,), latent_size=2), 3)
+    learner = make_skill_learner(disc, enc, SkillUpdateConfig(replay_capacity=8,
+                                                              replay_keep_prob=0.0))
+    state = jax.jit(learner.init)(jax.random.PRNGKey(0))
+    update, store = jax.jit(learner.update), jax.jit(learner.store)
+    z = jnp.tile(jnp.array([[1.0, 0.0]]), (4, 1))
+    new, metrics = update(state, jnp.ones((4, 3)), jnp.zeros((4, 3)), z, jax.random.PRNGKey(1))
+    assert int(new.step) == 1 and int(new.replay.count) == 0  # update stores nothing
+    assert float(metrics["disc/grad_norm"]) > 0 and float(metrics["enc/grad_norm"]) > 0
+    new = store(store(new, jnp.full((6, 3), 2.0), jax.random.PRNGKey(2)),
+                jnp.full((6, 3), 3.0), jax.random.PRNGKey(3))
+    # not yet full before either store: both batches are kept whole and the ring wraps
+    assert int(new.replay.count) == 12 and int(new.replay.pointer) == 4
+    np.testing.assert_array_equal(new.replay.data[:, 0], [3, 3, 3, 3, 2, 2, 3, 3])
+    full = store(new, jnp.full((6, 3), 4.0), jax.random.PRNGKey(4))  # full: keep_prob 0
+    np.testing.assert_array_equal(full.replay.data, new.replay.data)
+    off = make_skill_learner(disc, enc, SkillUpdateConfig(use_replay=False))
+    off_state = off.init(jax.random.PRNGKey(0))
+    assert off.store(off_state, jnp.ones((4, 3)), jax.random.PRNGKey(0)) is off_state
