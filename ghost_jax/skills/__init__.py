@@ -1,5 +1,6 @@
 """LaCoLoco skill learning (ASE + DRAIL + CaT): discriminators, skill latents, vMF encoder,
-the style actor-critic, and the skill reward / discriminator-encoder update."""
+the style actor-critic and its PPO step, skill-frame features, and the skill reward /
+discriminator-encoder update."""
 
 from ghost_jax.skills.disc_common import (
     Discriminator,
@@ -17,6 +18,17 @@ from ghost_jax.skills.encoder import (
     encoder_reward,
     make_encoder,
 )
+from ghost_jax.skills.features import (
+    RunningNorm,
+    expert_transitions,
+    init_norm,
+    motion_skill_frame,
+    normalize,
+    robot_skill_frame,
+    skill_frame,
+    skill_frame_size,
+    update_norm,
+)
 from ghost_jax.skills.gan import GanConfig, make_gan
 from ghost_jax.skills.latent import (
     LatentState,
@@ -32,6 +44,7 @@ from ghost_jax.skills.policy import (
     policy_diversity_loss,
     with_latent,
 )
+from ghost_jax.skills.ppo import skill_ppo_loss, skill_sgd_step
 from ghost_jax.skills.replay import ReplayBuffer, init_replay, replay_insert, replay_sample
 from ghost_jax.skills.update import (
     SkillLearner,
@@ -52,6 +65,7 @@ __all__ = [
     "GanConfig",
     "LatentState",
     "ReplayBuffer",
+    "RunningNorm",
     "SkillLearner",
     "SkillLearnerState",
     "SkillNetworkConfig",
@@ -62,8 +76,10 @@ __all__ = [
     "encoder_loss",
     "encoder_reward",
     "epsilon_greedy_actions",
+    "expert_transitions",
     "foot_force_termination",
     "init_latents",
+    "init_norm",
     "init_replay",
     "make_discriminator",
     "make_drail",
@@ -71,14 +87,22 @@ __all__ = [
     "make_gan",
     "make_skill_actor_critic",
     "make_skill_learner",
+    "motion_skill_frame",
+    "normalize",
     "policy_diversity_loss",
     "replay_insert",
     "replay_sample",
     "reward_from_logit",
+    "robot_skill_frame",
     "sample_latents",
+    "skill_frame",
+    "skill_frame_size",
+    "skill_ppo_loss",
     "skill_reward",
+    "skill_sgd_step",
     "step_latents",
     "stochastic_action_probs",
     "transition_features",
+    "update_norm",
     "with_latent",
 ]
