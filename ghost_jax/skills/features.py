@@ -8,9 +8,9 @@ LaCoLoco's per-frame features (2 frames (s_t, s_{t+1}) make one transition x):
 
 The same function reads the simulated robot (``RobotKinematics``) and the reference
 (``MotionFrame``), so expert and agent transitions share one definition. ``expert_transitions``
-samples (s_t, s_{t+Δ}) pairs from a motion library; ``RunningNorm`` normalises them (the
-discriminator and encoder inputs are normalised in ASE; statistics are updated from agent and
-expert batches alike).
+samples (s_t, s_{t+Δ}) pairs from a motion library; ``RunningNorm`` and ``normalize_features``
+normalise them (the discriminator and encoder inputs are normalised in ASE; statistics are
+updated from agent and expert batches alike).
 """
 
 from __future__ import annotations
@@ -82,7 +82,7 @@ class RunningNorm:
 
 
 def init_norm(width: int) -> RunningNorm:
-    """No samples yet: mean 0, variance 1 (so ``normalize`` is the identity)."""
+    """No samples yet: mean 0, variance 1 (so ``normalize_features`` is the identity)."""
     return RunningNorm(jnp.zeros((width,)), jnp.ones((width,)), jnp.zeros(()))
 
 
@@ -98,7 +98,7 @@ def update_norm(norm: RunningNorm, x: jax.Array) -> RunningNorm:
     return RunningNorm(mean, m2 / total, total)
 
 
-def normalize(norm: RunningNorm, x: jax.Array, clip: float = 5.0, eps: float = 1e-5
-              ) -> jax.Array:
+def normalize_features(norm: RunningNorm, x: jax.Array, clip: float = 5.0, eps: float = 1e-5
+                       ) -> jax.Array:
     """``clip((x − mean)/√(var + eps), ±clip)`` for x (..., X)."""
     return jnp.clip((x - norm.mean) / jnp.sqrt(norm.var + eps), -clip, clip)

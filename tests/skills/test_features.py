@@ -19,7 +19,7 @@ from ghost_jax.skills.features import (
     expert_transitions,
     init_norm,
     motion_skill_frame,
-    normalize,
+    normalize_features,
     robot_skill_frame,
     skill_frame_size,
     update_norm,
@@ -81,7 +81,7 @@ def test_running_norm__matches_numpy_over_batches():
     rng = np.random.default_rng(0)
     batches = [rng.normal(3.0, 2.0, (n, 4)).astype(np.float32) for n in (5, 17, 40)]
     norm = init_norm(4)
-    np.testing.assert_allclose(normalize(norm, jnp.asarray(batches[0])),
+    np.testing.assert_allclose(normalize_features(norm, jnp.asarray(batches[0])),
                                np.clip(batches[0] / np.sqrt(1 + 1e-5), -5, 5), rtol=1e-6)
     update = jax.jit(update_norm)
     for b in batches:
@@ -90,5 +90,5 @@ def test_running_norm__matches_numpy_over_batches():
     np.testing.assert_allclose(norm.mean, stacked.mean(0), rtol=1e-5)
     np.testing.assert_allclose(norm.var, stacked.var(0), rtol=1e-4)
     assert float(norm.count) == 62
-    z = normalize(norm, jnp.asarray(stacked))
+    z = normalize_features(norm, jnp.asarray(stacked))
     np.testing.assert_allclose(np.mean(np.asarray(z), 0), 0.0, atol=1e-5)
