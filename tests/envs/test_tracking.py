@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from ghost_jax.envs.config import TrackingConfig, default_params
+from ghost_jax.envs.physics import identity_domain
 from ghost_jax.envs.tracking import make_tracking_env
 from ghost_jax.motion.builtin import builtin_clips
 from ghost_jax.motion.library import build_library
@@ -161,6 +162,79 @@ def test_cat_torque_uses_the_target_as_mujoco_clamps_it(setup):
     expected = (torque / (c.torque_fraction * np.asarray(env.torque_limit))).max(axis=1) - 1
     np.testing.assert_allclose(np.asarray(out.constraints)[:, 2], expected, rtol=1e-4,
                                atol=1e-5)
+
+
+RANDOMISED = {"pair_friction", "body_mass", "body_inertia", "body_ipos", "actuator_gainprm",
+              "actuator_biasprm"}
+
+
+def test_domain_randomisation_changes_exactly_its_fields_per_episode(setup):
+    """Each episode draws its physics (DR on by default) within ``RandomizationParams``' ranges,
+    differently for every env and every episode (an auto-reset draws again); the env's model
+    then differs from the nominal one in exactly the randomised entries, by exactly the drawn
+    amounts, and the step integrates that model."""
+    _, _, env, params, reset, step, _ = setup
+    p = params.task.randomization
+    state = reset(env, jax.random.split(jax.random.PRNGKey(8), N), params)
+    dom = jax.tree.map(np.asarray, state.info.domain)
+    ranges = {"friction": p.friction, "mass_scale": p.mass_scale, "kp_scale": p.kp_scale,
+              "kd_scale": p.kd_scale}
+    for name, (lo, hi) in ranges.items():
+        x = getattr(dom, name)
+        assert np.all((x >= lo) & (x <= hi)), name
+        assert np.unique(x.reshape(N, -1), axis=0).shape[0] == N, name  # one draw per env
+    assert np.all(np.abs(dom.torso_com_offset) <= np.asarray(p.torso_com_offset))
+    assert np.ptp(dom.mass_scale[0]) > 0.05  # drawn per link, not one scale for all
+
+    nominal = env.model
+    ids = env.ids
+    for i in range(N):
+        model = env._model(jax.tree.map(lambda x, i=i: x[i], state.info.domain))
+        changed = set()
+        for (path, a), b in zip(jax.tree_util.tree_flatten_with_path(model)[0],
+                                jax.tree.leaves(nominal), strict=True):
+            if not np.array_equal(np.asarray(a), np.asarray(b)):
+                changed.add(jax.tree_util.keystr(path).strip("."))
+        assert changed == RANDOMISED, changed
+        pf, pf0 = np.asarray(model.pair_friction), np.asarray(nominal.pair_friction)
+        feet = np.asarray(ids.foot_floor_pairs)
+        np.testing.assert_allclose(pf[feet, :2], dom.friction[i], rtol=1e-6)
+        others = np.ones(pf.shape, bool)
+        others[feet, :2] = False
+        np.testing.assert_array_equal(pf[others], pf0[others])
+        np.testing.assert_allclose(np.asarray(model.body_mass),
+                                   np.asarray(nominal.body_mass) * dom.mass_scale[i], rtol=1e-6)
+        np.testing.assert_allclose(np.asarray(model.body_inertia), np.asarray(
+            nominal.body_inertia) * dom.mass_scale[i][:, None], rtol=1e-6)
+        shift = np.asarray(model.body_ipos) - np.asarray(nominal.body_ipos)
+        np.testing.assert_allclose(shift[ids.torso_body_id], dom.torso_com_offset[i],
+                                   atol=1e-7)
+        assert not np.delete(shift, ids.torso_body_id, axis=0).any()
+        gain, gain0 = np.asarray(model.actuator_gainprm), np.asarray(nominal.actuator_gainprm)
+        bias, bias0 = np.asarray(model.actuator_biasprm), np.asarray(nominal.actuator_biasprm)
+        np.testing.assert_allclose(gain[:, 0], gain0[:, 0] * dom.kp_scale[i], rtol=1e-6)
+        np.testing.assert_allclose(bias[:, 1], bias0[:, 1] * dom.kp_scale[i], rtol=1e-6)
+        np.testing.assert_allclose(bias[:, 2], bias0[:, 2] * dom.kd_scale[i], rtol=1e-6)
+        np.testing.assert_array_equal(gain[:, 1:], gain0[:, 1:])
+        np.testing.assert_array_equal(bias[:, [0, *range(3, bias.shape[1])]],
+                                      bias0[:, [0, *range(3, bias.shape[1])]])
+
+    # A new episode (an auto-reset after a fall) draws new physics.
+    side = jnp.array([np.cos(np.pi / 4), np.sin(np.pi / 4), 0.0, 0.0])
+    fallen = state.replace(data=state.data.replace(
+        qpos=state.data.qpos.at[:, 3:7].set(side).at[:, 2].set(0.3)))
+    out = step(env, fallen, jnp.zeros((N, env.action_size)), params)
+    assert float(out.done.min()) == 1.0
+    assert not np.isclose(np.asarray(out.info.domain.friction), dom.friction).any()
+    assert not np.isclose(np.asarray(out.info.domain.kp_scale), dom.kp_scale).all(axis=1).any()
+    # The step integrates each env's own model: the nominal physics moves it elsewhere.
+    identity = state.info.replace(domain=jax.tree.map(
+        lambda x: jnp.broadcast_to(x, (N, *x.shape)),
+        identity_domain(env.model, env.num_joints, ids.nominal_friction)))
+    action = 0.3 * jnp.ones((N, env.action_size))
+    drawn = step(env, state, action, params)
+    plain = step(env, state.replace(info=identity), action, params)
+    assert float(jnp.abs(drawn.data.qpos - plain.data.qpos).max()) > 1e-5
 
 
 def test_compiled_once(setup):

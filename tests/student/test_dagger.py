@@ -1,5 +1,6 @@
 """The student's inputs (its own proprio history, running normalisation), determinism of DDIM,
-and (slow) a 2-iteration DAgger run on the built-in motions for both students."""
+DAgger reaching a known teacher on the student probe env (the MLP student), and (slow) a
+2-iteration DAgger run on the built-in motions for both students."""
 
 from __future__ import annotations
 
@@ -173,3 +174,50 @@ def test_proprio_statistics_by_hand():
     z = np.asarray(normalize_proprio(norm, jnp.asarray(both)))
     np.testing.assert_allclose(z.mean(0), 0.0, atol=1e-5)
     np.testing.assert_allclose(z.std(0), 1.0, rtol=1e-4)
+
+
+def test_dagger_reaches_a_known_teacher_on_the_probe():
+    """Distillation learns: on ``StudentProbeEnv`` (fresh random proprio history and frame
+    every step) the teacher is a fixed function of what the student sees, ``tanh(W·[h, z_f])``;
+    50 DAgger iterations (β from 0.5 to 0) bring the MLP student's actions on held-out inputs
+    from an error the size of the teacher's actions to under 6% of it."""
+    from ghost_jax.envs.config import default_params
+    from ghost_jax.testing.probe_env import StudentProbeEnv
+
+    rng = np.random.default_rng(0)
+    latents = jnp.asarray(rng.uniform(-1.0, 1.0, (8, 4)), jnp.float32)  # 8 frames, 4-D latents
+    env = StudentProbeEnv.create(latents, history_frames=2, proprio_size=3, action_size=2)
+    w = jnp.asarray(2.0 * rng.normal(size=(env.actor_size, 2)) / np.sqrt(env.actor_size),
+                    jnp.float32)
+
+    def teacher_policy(params, obs):
+        return jnp.tanh(obs @ params)
+
+    cfg = StudentConfig(kind="mlp", history=2, num_envs=32, rollout_steps=4, num_epochs=4,
+                        num_minibatches=4, iterations_per_update=50, mlp_hidden=(64,),
+                        learning_rate=3e-3, beta_start=0.5, beta_iterations=10)
+    dagger = make_dagger(cfg, env, teacher_policy)
+
+    @jax.jit
+    def held_out_error(state):
+        """(student's mean squared error to the teacher, mean squared teacher action) on 256
+        fresh inputs."""
+        fresh = jax.vmap(env.reset, in_axes=(0, None))(
+            jax.random.split(jax.random.PRNGKey(9), 256), default_params(1))
+        latent, proprio = student_inputs(env, fresh, latents, cfg.history)
+        label = teacher_policy(w, fresh.obs.actor)
+        action = dagger.act(state.params, state.proprio_norm, latent, proprio,
+                            jax.random.split(jax.random.PRNGKey(3), 256), 0)
+        return jnp.mean(jnp.square(action - label)), jnp.mean(jnp.square(label))
+
+    state = jax.jit(dagger.init)(jax.random.PRNGKey(0), env, latents)
+    before, scale = map(float, held_out_error(state))
+    state, metrics = jax.jit(dagger.update)(state, env, latents, w)
+    after, _ = map(float, held_out_error(state))
+    assert int(state.iteration) == 50
+    assert before > 0.5 * scale  # the untrained student is as far off as the actions are big
+    assert after < 0.06 * scale, (before, after, scale)
+    mse = np.asarray(metrics["student/action_mse"])  # on the rollouts, as training went
+    assert mse[-5:].mean() < 0.1 * mse[:5].mean()
+    np.testing.assert_allclose(np.asarray(metrics["student/beta"])[[0, 5, 10, 49]],
+                               [0.5, 0.25, 0.0, 0.0], atol=1e-6)

@@ -81,3 +81,66 @@ def test_constraint_builders():
                             limit_violation(jnp.ones((2, 3)), 0.5)], axis=-1)
     _, delta = cat_update_jit(init_cat(cols.shape[1]), cols, 1.0, 0.95)
     assert delta.shape == (2,)
+
+
+def test_cat_in_the_rollout_scales_rewards_and_soft_dones_gae(monkeypatch):
+    """``TeacherConfig(cat=True)`` end to end on the probe env: its first constraint fires when
+    an action leaves ±0.3 (the policy starts at std 1, so often). Every iteration's rollout, as
+    GAE and the PPO batch receive it, is recomputed here from the actions alone: the raw reward
+    ``1 − mean (a − target)²``, the constraints, CaT's running max and δ (NumPy, p_max ramped by
+    iteration), the reward ``r·(1 − δ)`` where r > 0, and GAE with δ as the soft done (episodes
+    never end, so δ is the only cut in the bootstrap)."""
+    from ghost_jax.teacher import train as train_lib
+    from ghost_jax.testing import probe_teacher_config
+    from ghost_jax.testing.probe_env import ProbeEnv
+
+    seen = []
+
+    def record(traj, adv, ret):
+        jax.debug.callback(lambda *x: seen.append([np.asarray(v) for v in x]), traj.action,
+                           traj.reward, traj.soft_done, traj.termination, traj.value,
+                           traj.next_value, adv, ret, ordered=True)
+        return real(traj, adv, ret)
+
+    real = train_lib.make_ppo_batch
+    monkeypatch.setattr(train_lib, "make_ppo_batch", record)
+    env = ProbeEnv.create(jnp.array([0.2, -0.1]), constraint_limit=0.3, continuing=True)
+    cfg = probe_teacher_config(cat=True, num_envs=8, rollout_steps=3, num_epochs=1,
+                               iterations_per_update=3)
+    hyper = train_lib.TeacherHyper(cat_p_final=(0.6, 0.6, 0.6), cat_ramp_steps=6.0,
+                                   cat_tau=0.8)
+    teacher = train_lib.make_train(cfg, env)
+    state = jax.jit(teacher.init)(jax.random.PRNGKey(0), hyper, env)
+    _, metrics = jax.jit(teacher.update)(state, hyper, env)
+    jax.effects_barrier()
+    assert len(seen) == 3  # one rollout per iteration
+
+    gamma, lam = float(hyper.ppo.gamma), float(hyper.ppo.lam)
+    running, fired = None, 0
+    for it, (action, reward, soft, term, value, next_value, adv, ret) in enumerate(seen):
+        assert not term.any()
+        p_max = 0.6 * min(it * cfg.rollout_steps / 6.0, 1.0)  # per-env steps before this rollout
+        delta = np.zeros_like(reward)
+        for t in range(cfg.rollout_steps):
+            c = np.asarray(env.constraint_values(jnp.asarray(action[t])))  # (N, 3)
+            batch_max = np.maximum(np.maximum(c, 0).max(axis=0), 1e-6)
+            running = batch_max if running is None else 0.8 * running + 0.2 * batch_max
+            per_col = p_max * np.clip(np.maximum(c, 0) / running, 0, 1)
+            delta[t] = np.where(c > 0, per_col, 0).max(axis=-1)
+        raw = 1.0 - np.mean(np.square(action - np.array([0.2, -0.1])), axis=-1)
+        np.testing.assert_allclose(soft, delta, rtol=1e-5, atol=1e-7)
+        np.testing.assert_allclose(reward, np.where(raw > 0, raw * (1 - delta), raw),
+                                   rtol=1e-5, atol=1e-6)
+        a_next, want = np.zeros_like(reward[0]), np.zeros_like(reward)
+        for t in reversed(range(cfg.rollout_steps)):
+            keep = 1.0 - delta[t]
+            a_next = reward[t] + gamma * keep * next_value[t] - value[t] + gamma * lam * keep \
+                * a_next
+            want[t] = a_next
+        np.testing.assert_allclose(adv, want, rtol=1e-4, atol=1e-5)
+        np.testing.assert_allclose(ret, want + value, rtol=1e-4, atol=1e-5)
+        fired += int((delta > 0).sum())
+    assert np.all(seen[0][2] == 0)  # p_max starts at 0
+    assert fired >= 10  # the check above compared scaled rewards and cut bootstraps
+    np.testing.assert_allclose(np.asarray(metrics["cat/mean_delta"]),
+                               [s[2].mean() for s in seen], rtol=1e-5)
