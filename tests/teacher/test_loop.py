@@ -9,6 +9,8 @@ import json
 import os
 import signal
 
+import chex
+import jax
 import numpy as np
 import pytest
 
@@ -39,6 +41,14 @@ def test_train_interrupt_resume(tmp_path, monkeypatch, tiny_teacher_run):
     with pytest.raises(ValueError, match="already holds a teacher run: pass --resume"):
         loop.train(cfg(total_steps=48, max_minutes=None), run)
     assert json.loads((run / "config.json").read_text()) == saved
+    # A resume restores exactly what was saved: parameters, optimiser state, normalisers,
+    # sampler, CaT state, key (a call with no update left returns the restored state as is,
+    # where a fresh init of the same seed is one update behind).
+    first_tree = jax.tree.map(np.asarray, loop.checkpoint_tree(first))
+    again = loop.train(cfg(total_steps=16, max_minutes=None), run, resume=True,
+                       log=lambda _: None)
+    chex.assert_trees_all_equal(jax.tree.map(np.asarray, loop.checkpoint_tree(again)),
+                                first_tree)
     # A row logged by an update whose checkpoint was lost (the process was killed between the
     # two): the resume drops it instead of logging iteration 2 twice.
     with (run / "metrics.csv").open() as f:
@@ -92,9 +102,10 @@ def test_train_interrupt_resume(tmp_path, monkeypatch, tiny_teacher_run):
     # One compiled evaluator, two evaluations: it reads the parameters it is given.
     assert float(rows[1]["eval/e_mpjpe"]) != float(rows[3]["eval/e_mpjpe"])
     assert {"2", "3", "4"} <= {p.name for p in (run / "checkpoints").iterdir()}
-    # The restored network equals what the first run saved, not a fresh init.
-    restored = loop.restore_latest(run / "checkpoints", resumed)
-    assert int(restored.iteration) == 4
+    # What the last call saved loads back equal, into a template of shapes only (load_run).
+    _, _, loaded, _ = loop.load_run(run)
+    chex.assert_trees_all_equal(jax.tree.map(np.asarray, loop.checkpoint_tree(loaded)),
+                                jax.tree.map(np.asarray, loop.checkpoint_tree(resumed)))
 
 
 def test_sweep_members_are_runs(tmp_path, tiny_teacher_run):
