@@ -1,6 +1,8 @@
 """A training call's log: ``metrics.csv``, TensorBoard scalars in ``tb/``, the console progress
 bar, the checkpoint schedule and the wall-clock budget (``RunLog``), shared by the teacher and
-student loops. The run directory's other rules live in :mod:`ghost_jax.runs`.
+student loops. The run directory's other rules live in :mod:`ghost_jax.runs`. In a
+multi-process run only process 0 writes files (``ghost_jax.distributed.is_primary``); the
+others keep the schedule and take part in the saves.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import orbax.checkpoint as ocp
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from tensorboardX import SummaryWriter
 
+from ghost_jax.distributed import is_primary
 from ghost_jax.runs import Log, last_alive
 
 
@@ -82,16 +85,18 @@ class RunLog:
         self.total, self.checkpoint_every = total, checkpoint_every
         self.max_minutes, self.t0, self.log = max_minutes, t0, log
         self.csv_path = Path(run_dir) / "metrics.csv"
+        self.primary = is_primary()  # the others write nothing
         self._new_csv = not (resume and self.csv_path.exists())
         purge = None
-        if self._new_csv:  # a fresh log: TensorBoard events of an earlier call go too
+        if self._new_csv or not self.primary:  # a fresh log: earlier TensorBoard events go too
             self.wall_before, purge = 0.0, 0
         else:
             kept, dropped = _rows_up_to(self.csv_path, resumed_iteration)
             self.wall_before = run_wall(kept[-1]) if kept else 0.0
             if dropped:  # TensorBoard forgets events from this step on (keyed by env_steps)
                 purge = int(float(kept[-1]["env_steps"])) + 1 if kept else 0
-        self._writer = SummaryWriter(str(Path(run_dir) / "tb"), purge_step=purge)
+        self._writer = (SummaryWriter(str(Path(run_dir) / "tb"), purge_step=purge)
+                        if self.primary else None)
         self.interrupted = False  # Ctrl-C came: save and stop after the update in flight
         self._old_sigint: Any = None
         self._fields: list[str] | None = None
@@ -112,7 +117,8 @@ class RunLog:
         if self._old_sigint is not None:
             signal.signal(signal.SIGINT, self._old_sigint)
         self._bar.__exit__(kind, err, tb)
-        self._writer.close()
+        if self._writer is not None:
+            self._writer.close()
 
     def _on_sigint(self, signum: int, frame: Any) -> None:
         """The first Ctrl-C asks the loop to finish its update, save it and stop (the update's
@@ -129,6 +135,9 @@ class RunLog:
         The CSV's columns are the first row's (a resumed run keeps the file's header); later
         rows fill those columns.
         """
+        if not self.primary:
+            self._bar.update(self._task, advance=1, info=info)
+            return
         for k, v in row.items():
             if np.isfinite(v):  # NaN marks "not measured this update" (e.g. eval/*)
                 self._writer.add_scalar(k, v, row["env_steps"])

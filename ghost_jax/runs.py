@@ -74,7 +74,7 @@ def restore_newest_step(ckpt_dir: Path, tree: Any, valid: Callable[[Any], bool] 
     ckpt_dir = Path(ckpt_dir).resolve()
     if not ckpt_dir.is_dir():
         return None
-    device = jax.sharding.SingleDeviceSharding(jax.devices()[0])
+    device = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
     if numpy:
         restore_args = jax.tree.map(lambda _: ocp.RestoreArgs(restore_type=np.ndarray), tree)
     else:
@@ -103,7 +103,7 @@ def restore_newest_step(ckpt_dir: Path, tree: Any, valid: Callable[[Any], bool] 
             skipped.append(step)
     if steps and restored is None:
         raise UnusableCheckpoints(f"{ckpt_dir}: none of the checkpoints {steps} is usable")
-    if set_aside:
+    if set_aside and jax.process_index() == 0:  # once, in a multi-process run
         aside = ckpt_dir.with_name(ckpt_dir.name + ".skipped")
         for step in skipped:
             aside.mkdir(exist_ok=True)

@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING, Annotated, Literal
 import tyro
 
 if TYPE_CHECKING:
+    from ghost_jax.distributed import DistributedConfig
     from ghost_jax.teacher.loop import RunConfig
 
 
@@ -57,6 +58,19 @@ class TrainTeacher:
     """Evaluate every clip in MJX after training (writes eval.json)."""
     eval_every: int = 10
     """Also evaluate every N updates (eval/success etc. in metrics.csv; 0: at the end only)."""
+    coordinator: str | None = None
+    """Multi-process run (jax.distributed; README "Several GPUs and hosts"): HOST:PORT of
+    process 0's coordinator, the same for every process (env JAX_COORDINATOR_ADDRESS)."""
+    num_processes: int | None = None
+    """Processes in the multi-process run (env JAX_NUM_PROCESSES; SLURM: its task count)."""
+    process_id: int | None = None
+    """This process's rank, 0 .. N-1; 0 writes the logs (env JAX_PROCESS_ID; SLURM_PROCID)."""
+    distributed: bool = False
+    """Join a multi-process run that the cluster's environment describes (SLURM, Open MPI)."""
+    join_timeout: int = 300
+    """Seconds to wait for every process to join a multi-process run."""
+    heartbeat_timeout: int = 100
+    """Seconds after a process of a multi-process run stops answering until the rest stop."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -121,10 +135,27 @@ def run_config(cmd: TrainTeacher) -> RunConfig:
     return _with_dmoe(cfg) if cmd.network == "dmoe" else cfg
 
 
+def distributed_config(cmd: TrainTeacher) -> DistributedConfig:
+    """The multi-process settings of ``cmd`` (``.active`` False: a one-process run)."""
+    from ghost_jax.distributed import DistributedConfig
+
+    return DistributedConfig(
+        coordinator=cmd.coordinator, num_processes=cmd.num_processes, process_id=cmd.process_id,
+        enabled=cmd.distributed, init_timeout_s=cmd.join_timeout,
+        heartbeat_timeout_s=cmd.heartbeat_timeout).resolve()
+
+
 def run_train(cmd: TrainTeacher) -> int:
+    from ghost_jax import distributed
+
+    dist = distributed_config(cmd)
+    if dist.active:  # before anything touches a device
+        distributed.initialize(dist)
     from ghost_jax.teacher import loop
 
     loop.train(run_config(cmd), cmd.out, resume=cmd.resume)
+    if not distributed.is_primary():
+        return 0
     print(f"run directory: {cmd.out} (config.json, checkpoints/, metrics.csv, tb/)")
     if cmd.evaluate:  # the loop evaluated after its last update
         from ghost_jax.eval.report import result_lines
@@ -138,7 +169,8 @@ def run_train_sweep(cmd: TrainSweep) -> int:
     from ghost_jax.teacher.sweep import parse_grid, run_sweep
 
     per_run = {"--resume": cmd.resume, "--minutes": cmd.minutes is not None,
-               "--devices": cmd.devices != 1}
+               "--devices": cmd.devices != 1,
+               "multi-process (--coordinator etc.)": distributed_config(cmd).active}
     if any(per_run.values()):
         raise ValueError(f"{', '.join(k for k, v in per_run.items() if v)}: not for sweeps "
                          "(resume a member's run directory with train teacher --resume)")

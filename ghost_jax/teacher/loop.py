@@ -14,7 +14,11 @@ checkpoint stays the last good one; a restore skips checkpoints that are unreada
 non-finite parameters (a resume moves them to ``checkpoints.skipped/``). Training into a
 directory that holds a run needs ``--resume``; a resume uses the run's ``config.json`` (the
 command's budget, ``eval_every`` and ``devices`` apply) and says which of the command's other
-settings it does not use. Ctrl-C saves the last finished update before stopping.
+settings it does not use. Ctrl-C saves the last finished update before stopping. Under
+``jax.distributed`` (``ghost_jax.distributed``) every process runs this loop over one global
+mesh (``devices`` local devices each); only process 0 writes config, logs and ``eval.json``,
+and every process takes part in each orbax save, so a run saved by N processes resumes with N
+or with 1.
 """
 
 from __future__ import annotations
@@ -27,7 +31,7 @@ from pathlib import Path
 import jax
 import orbax.checkpoint as ocp
 
-from ghost_jax import settings
+from ghost_jax import distributed, settings
 from ghost_jax.envs.config import TrackingConfig
 from ghost_jax.envs.tracking import TrackingEnv, make_tracking_env
 from ghost_jax.eval.mjx_eval import Evaluator, eval_row
@@ -148,8 +152,9 @@ def check_run_config(cfg: RunConfig) -> None:
                    num_minibatches=t.num_minibatches, num_bins=t.num_bins, steps=cfg.total_steps,
                    checkpoint_every=cfg.checkpoint_every, keep=cfg.keep, devices=cfg.devices)
     check_positive(allow_zero=True, minutes=cfg.max_minutes, eval_every=cfg.eval_every)
-    if cfg.devices > len(jax.devices()):
-        raise ValueError(f"--devices {cfg.devices}: only {len(jax.devices())} device(s) visible")
+    if cfg.devices > jax.local_device_count():  # this process's (each process's, distributed)
+        raise ValueError(f"--devices {cfg.devices}: only {jax.local_device_count()} device(s) "
+                         "visible")
 
 
 def load_run(run_dir: Path) -> tuple[RunConfig, Teacher, TrainState, TrackingEnv]:
@@ -189,9 +194,10 @@ def train(cfg: RunConfig, run_dir: Path, resume: bool = False, log: Log = print)
     t0 = time.time()
     key = jax.random.PRNGKey(cfg.seed)
     update = jax.jit(teacher.update, donate_argnums=(0,))
+    parallel = cfg.devices > 1 or distributed.multi_process()
     # The update (the big program) compiles in a worker thread while init compiles here.
     compiling = (compile_in_background(update, jax.eval_shape(teacher.init, key, hyper, env),
-                                       hyper, env) if cfg.devices == 1 else None)
+                                       hyper, env) if not parallel else None)
     state = jax.jit(teacher.init)(key, hyper, env)
     ckpt_dir = (run_dir / "checkpoints").resolve()
     resumed = None
@@ -202,13 +208,14 @@ def train(cfg: RunConfig, run_dir: Path, resume: bool = False, log: Log = print)
             log(f"resumed from iteration {int(state.iteration)}")
         resumed = int(state.iteration)  # 0 without a checkpoint: earlier rows are dropped
     train_env = env  # what the update reads; the evaluator keeps the one-device env
-    if cfg.devices > 1:
+    if parallel:
         from ghost_jax.teacher.parallel import make_mesh, replicate, shard_train_state
 
         mesh = make_mesh(cfg.devices)
         state, train_env = shard_train_state(state, mesh), replicate(env, mesh)
     run_dir.mkdir(parents=True, exist_ok=True)  # every check passed: the run exists from here
-    config_path.write_text(json.dumps(run_config_to_dict(cfg), indent=1))
+    if distributed.is_primary():
+        config_path.write_text(json.dumps(run_config_to_dict(cfg), indent=1))
     if compiling is not None:
         update = compiling.result()
     per_update = cfg.teacher.iterations_per_update
@@ -234,12 +241,12 @@ def train(cfg: RunConfig, run_dir: Path, resume: bool = False, log: Log = print)
                 if evaluator is not None and u == first:  # off the critical path: the update's
                     evaluator.start_compile(_policy_params(state))  # compile is done, GPU busy
                 iteration = int(state.iteration)
-                stop = run_log.out_of_time()
+                stop = distributed.any_process(run_log.out_of_time())  # all stop together
                 result = None
                 if evaluator is not None and (stop or u + 1 == total or (
                         cfg.eval_every and (u + 1) % cfg.eval_every == 0)):
                     result = evaluator(_policy_params(state))
-                run_log.log_update(metrics, iteration=iteration,
+                run_log.log_update(distributed.host_local(metrics), iteration=iteration,
                                    steps_per_iteration=cfg.teacher.steps_per_iteration,
                                    iterations=per_update, started=tu, finished=finished,
                                    shown=(("fail", "episode/failure_rate", ".2f"),
@@ -259,7 +266,8 @@ def train(cfg: RunConfig, run_dir: Path, resume: bool = False, log: Log = print)
         if result is None:
             result = evaluator(_policy_params(state))
         iteration = int(state.iteration)
-        write_eval(run_dir, result, iteration, iteration * cfg.teacher.steps_per_iteration)
+        if distributed.is_primary():
+            write_eval(run_dir, result, iteration, iteration * cfg.teacher.steps_per_iteration)
     return state
 
 
@@ -271,4 +279,4 @@ def teacher_evaluator(env: TrackingEnv, teacher: Teacher) -> Evaluator:
 
 def _policy_params(state: TrainState) -> tuple:
     """What ``Teacher.policy`` reads besides the observation: (network params, actor normaliser)."""
-    return state.ppo.params, state.actor_norm
+    return distributed.host_local((state.ppo.params, state.actor_norm))  # one device's copy
