@@ -146,7 +146,9 @@ def test_killed_process_ends_the_other(tmp_path):
                 p.kill()
     text = (tmp_path / "p0.log").read_text()
     assert p0.returncode != 0 and took < KILL_BOUND_S, text[-3000:]
-    assert "Task 1 heartbeat timeout" in text or "Connection closed by peer" in text, text[-3000:]
+    # the coordinator's heartbeat check, or gloo's collective losing its peer first
+    assert any(m in text for m in ("Task 1 heartbeat timeout", "Connection closed by peer",
+                                   "Connection reset by peer", "Gloo")), text[-3000:]
     with ocp.CheckpointManager(out / "checkpoints") as mgr:  # lists finished saves only
         step = mgr.latest_step()
     assert step is not None and step >= 2
@@ -156,7 +158,8 @@ def test_killed_process_ends_the_other(tmp_path):
     restored = restore_newest_step(out / "checkpoints", tree, numpy=True)
     assert restored is not None and restored[0] == step
     assert int(restored[1]["iteration"]) == step
-    assert all(np.isfinite(x).all() for x in jax.tree.leaves(restored[1]["ppo"].get("params")))
+    params = jax.tree.leaves(restored[1]["ppo"]["params"])
+    assert params and all(np.isfinite(x).all() for x in params)
 
 
 def test_a_process_that_never_joins_ends_the_other(tmp_path):
