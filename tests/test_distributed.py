@@ -147,8 +147,8 @@ def test_killed_process_ends_the_other(tmp_path):
     text = (tmp_path / "p0.log").read_text()
     assert p0.returncode != 0 and took < KILL_BOUND_S, text[-3000:]
     # the coordinator's heartbeat check, or gloo's collective losing its peer first
-    assert any(m in text for m in ("Task 1 heartbeat timeout", "Connection closed by peer",
-                                   "Connection reset by peer", "Gloo")), text[-3000:]
+    assert any(m in text for m in ("Task 1 heartbeat timeout", "closed by peer",
+                                   "reset by peer", "Read error")), text[-3000:]
     with ocp.CheckpointManager(out / "checkpoints") as mgr:  # lists finished saves only
         step = mgr.latest_step()
     assert step is not None and step >= 2
