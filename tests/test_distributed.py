@@ -124,30 +124,34 @@ def test_two_process_checkpoint_resumes_in_one_process(runs):
     np.testing.assert_allclose(_losses(runs["two"]), _losses(runs["one"]), rtol=RTOL)
 
 
-def test_killed_process_ends_the_other(tmp_path):
-    """SIGKILL process 1 mid-run (after checkpoint 2): process 0 exits non-zero within
-    ``KILL_BOUND_S`` and the newest finished checkpoint is intact."""
+@pytest.mark.parametrize("victim", [1, pytest.param(0, marks=pytest.mark.slow)])
+def test_killed_process_ends_the_other(tmp_path, victim):
+    """SIGKILL one process mid-run (after checkpoint 2; process 0 hosts the coordinator): the
+    other exits non-zero within ``KILL_BOUND_S`` and the newest finished checkpoint is
+    intact."""
     out = tmp_path / "run"
-    p0, p1 = _pair(out, ["--steps", str(10_000 * STEPS), "--checkpoint-every", "2"], tmp_path,
+    procs = _pair(out, ["--steps", str(10_000 * STEPS), "--checkpoint-every", "2"], tmp_path,
                    _free_port())
     try:
         deadline = time.time() + PROCESS_TIMEOUT_S
         while not (out / "checkpoints" / "2").is_dir():  # renamed there once finished
-            assert p0.poll() is None and p1.poll() is None, (tmp_path / "p0.log").read_text()
+            assert all(p.poll() is None for p in procs), (tmp_path / "p0.log").read_text()
             assert time.time() < deadline, "no checkpoint saved"
             time.sleep(0.2)
-        p1.send_signal(signal.SIGKILL)
+        procs[victim].send_signal(signal.SIGKILL)
         killed = time.time()
-        p0.wait(timeout=KILL_BOUND_S)
+        survivor = procs[1 - victim]
+        survivor.wait(timeout=KILL_BOUND_S)
         took = time.time() - killed
     finally:
-        for p in (p0, p1):
+        for p in procs:
             if p.poll() is None:
                 p.kill()
-    text = (tmp_path / "p0.log").read_text()
-    assert p0.returncode != 0 and took < KILL_BOUND_S, text[-3000:]
+    text = (tmp_path / f"p{1 - victim}.log").read_text()
+    assert survivor.returncode != 0 and took < KILL_BOUND_S, text[-3000:]
+    print(f"process {1 - victim} exited {took:.1f} s after process {victim} was killed")
     # the coordinator's heartbeat check, or gloo's collective losing its peer first
-    assert any(m in text for m in ("Task 1 heartbeat timeout", "closed by peer",
+    assert any(m in text for m in (f"Task {victim} heartbeat timeout", "closed by peer",
                                    "reset by peer", "Read error")), text[-3000:]
     with ocp.CheckpointManager(out / "checkpoints") as mgr:  # lists finished saves only
         step = mgr.latest_step()

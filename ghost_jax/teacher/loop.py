@@ -253,6 +253,8 @@ def train(cfg: RunConfig, run_dir: Path, resume: bool = False, log: Log = print)
                                           ("reward", "train/reward", ".2f"),
                                           ("success", "eval/success", ".2f")),
                                    extra=eval_row(result) if evaluator is not None else None)
+                # Ctrl-C in one process: all save and stop
+                run_log.interrupted = distributed.any_process(run_log.interrupted)
                 if run_log.save_or_stop(mgr, u, iteration, checkpoint_tree(state), stop):
                     break
         except KeyboardInterrupt:  # a second Ctrl-C, or one outside the loop's deferral
