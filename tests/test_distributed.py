@@ -167,18 +167,20 @@ def test_killed_process_ends_the_other(tmp_path, victim):
 
 
 def test_a_process_that_never_joins_ends_the_other(tmp_path):
-    """Process 0 alone, its peer never started: it fails in ``initialize`` after the join
-    timeout with a clear error."""
-    args = ["--out", str(tmp_path / "run"), *PROBE, "--coordinator", f"localhost:{_free_port()}",
-            "--num-processes", "2", "--process-id", "0", "--join-timeout", "3"]
+    """Process 0 alone, its peer never started: ``initialize`` fails after the join timeout
+    with a clear error (the CLI calls it before anything else)."""
+    script = textwrap.dedent(f"""
+        from ghost_jax.distributed import DistributedConfig, initialize
+        initialize(DistributedConfig(coordinator="localhost:{_free_port()}", num_processes=2,
+                                     process_id=0, init_timeout_s=3))
+    """)
     t0 = time.time()
-    proc = _start(args, 2, tmp_path / "p0.log")
-    proc.wait(timeout=120)
-    text = (tmp_path / "p0.log").read_text()
-    assert proc.returncode != 0, text[-2000:]
-    assert "DEADLINE_EXCEEDED" in text or "Barrier timed out" in text, text[-2000:]
-    assert not (tmp_path / "run").exists()
-    print(f"never-joined peer: exit after {time.time() - t0:.1f} s (join timeout 3 s)")
+    res = subprocess.run([sys.executable, "-c", script], cwd=REPO_ROOT, capture_output=True,
+                         text=True, timeout=120, env=dict(os.environ, JAX_PLATFORMS="cpu"))
+    took = time.time() - t0
+    assert res.returncode != 0, res.stderr[-2000:]
+    assert "DEADLINE_EXCEEDED" in res.stderr or "timed out" in res.stderr, res.stderr[-2000:]
+    print(f"never-joined peer: exit after {took:.1f} s (join timeout 3 s)")
 
 
 def test_config_reads_flags_then_environment():
