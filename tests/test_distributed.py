@@ -150,9 +150,11 @@ def test_killed_process_ends_the_other(tmp_path, victim):
     text = (tmp_path / f"p{1 - victim}.log").read_text()
     assert survivor.returncode != 0 and took < KILL_BOUND_S, text[-3000:]
     print(f"process {1 - victim} exited {took:.1f} s after process {victim} was killed")
-    # the coordinator's heartbeat check, or gloo's collective losing its peer first
+    # the coordinator's heartbeat check, gloo's collective losing its peer, or (the
+    # coordinator gone) JAX's error poll
     assert any(m in text for m in (f"Task {victim} heartbeat timeout", "closed by peer",
-                                   "reset by peer", "Read error")), text[-3000:]
+                                   "reset by peer", "Read error",
+                                   "distributed service detected fatal errors")), text[-3000:]
     with ocp.CheckpointManager(out / "checkpoints") as mgr:  # lists finished saves only
         step = mgr.latest_step()
     assert step is not None and step >= 2
