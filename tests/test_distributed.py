@@ -206,3 +206,22 @@ def test_config_reads_flags_then_environment():
 def test_bad_settings_are_refused(cfg, env, message):
     with pytest.raises(DistributedConfigError, match=message):
         cfg.resolve(env)
+
+
+def test_bad_flags_end_in_one_line_before_anything_is_written(tmp_path, capsys):
+    from ghost_jax.cli.main import main
+
+    out = tmp_path / "run"
+    assert main(["train", "teacher", "--out", str(out), "--network", "mlp", "--num-processes",
+                 "2", "--process-id", "5"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and "--process-id 5" in err and err.count("\n") == 1
+    assert not out.exists()
+
+
+def test_sweeps_refuse_multi_process(tmp_path, capsys):
+    from ghost_jax.cli.main import main
+
+    assert main(["train", "sweep", "--out", str(tmp_path / "s"), "--network", "mlp", "--grid",
+                 "ppo.lr=[1e-3]", "--coordinator", "localhost:1234"]) == 2
+    assert "multi-process (--coordinator etc.): not for sweeps" in capsys.readouterr().err
