@@ -121,9 +121,9 @@ def initialize(cfg: DistributedConfig) -> None:
     """Join the multi-process run ``cfg`` describes, before anything else touches a device.
 
     CPU collectives go through gloo (``jax_cpu_collectives_implementation``), so CPU-only
-    processes can train together; GPUs use NCCL regardless. Raises ``RuntimeError`` when JAX's
-    backends are already up (the run's devices would be this process's alone) and whatever
-    ``jax.distributed.initialize`` raises when the processes do not all join within
+    processes can train together; GPUs use NCCL regardless. Raises ``RuntimeError`` when this
+    process joined already, or (JAX's) when its backends are already up, and JAX's
+    ``DEADLINE_EXCEEDED`` error when the processes do not all join within
     ``cfg.init_timeout_s``.
     """
     cfg = cfg.resolve()
