@@ -16,10 +16,10 @@ reads or detects itself and is passed through untouched: ``JAX_COORDINATOR_ADDRE
 
 Failure behaviour: a process that never joins makes the others fail in ``initialize`` after
 ``init_timeout_s``; a process that dies mid-run is noticed by the coordination service when
-its heartbeats stop, and the others are ended with an error (non-zero exit) within
+its heartbeats stop, and the others are ended by JAX (non-zero exit, usually SIGABRT) within
 ``heartbeat_timeout_s`` plus a few seconds (often sooner: a collective that loses its peer
-fails at once). Checkpoints are written only when every process reached the save (orbax
-coordinates), so the newest finished one stays intact.
+fails at once, and a dead coordinator is noticed at once). Checkpoints are written only when
+every process reached the save (orbax coordinates), so the newest finished one stays intact.
 
 Only process 0 (``is_primary``) writes the run's config, logs, TensorBoard and metrics.
 """
@@ -122,9 +122,9 @@ def initialize(cfg: DistributedConfig) -> None:
 
     CPU collectives go through gloo (``jax_cpu_collectives_implementation``), so CPU-only
     processes can train together; GPUs use NCCL regardless. Raises ``RuntimeError`` when this
-    process joined already, or (JAX's) when its backends are already up, and JAX's
-    ``DEADLINE_EXCEEDED`` error when the processes do not all join within
-    ``cfg.init_timeout_s``.
+    process joined already, or (JAX's) when its backends are already up. When the processes
+    do not all join within ``cfg.init_timeout_s``, JAX ends this process (SIGABRT, exit 134)
+    with ``DEADLINE_EXCEEDED`` in its log.
     """
     cfg = cfg.resolve()
     if jax.distributed.is_initialized():
