@@ -31,8 +31,9 @@ NUMBERS = {"F": "60", "N": "2", "K": "4", "M": "4", "S": "0.5", "E": "5", "σ": 
 def readme_commands(text: str) -> list[tuple[int, str, bool]]:
     """(line number, command, from a fenced block) of every ``ghost-jax ...`` in ``text``.
 
-    Fenced lines ending in ``\\`` continue on the next; ``A && B`` gives both commands; shell
-    comments and leading ``VAR=value`` assignments are dropped.
+    Fenced lines ending in ``\\`` continue on the next; ``A && B`` gives both commands, and so
+    does ``A $(B)`` (B's output read as a path); shell comments and leading ``VAR=value``
+    assignments are dropped.
     """
     found: list[tuple[int, str, bool]] = []
     fenced, pending, start = False, "", 0
@@ -45,7 +46,10 @@ def readme_commands(text: str) -> list[tuple[int, str, bool]]:
             if pending.endswith("\\"):
                 pending = pending[:-1] + " "
                 continue
-            for part in re.split(r"\s(?:&&|;)\s", pending):
+            # a command substitution is a command of its own; its output stands in as a path
+            inner = re.findall(r"\$\(([^()]*)\)", pending)
+            pending = re.sub(r"\$\(([^()]*)\)", "x", pending)
+            for part in [*re.split(r"\s(?:&&|;)\s", pending), *inner]:
                 words = shlex.split(part, comments=True)
                 while words and re.fullmatch(r"[A-Z_]+=\S*", words[0]):
                     words = words[1:]
