@@ -16,6 +16,11 @@ latency is sensitive to other load: ``loadavg`` is recorded. Results go to
 ``experiments/results/text_encoder_latency.json`` (``--out``).
 
     python -m experiments.bench_text
+    python -m experiments.bench_text --t2m-run runs/t2m   # + text -> first action
+
+With ``--t2m-run`` (a ``ghost-jax train text2motion`` run) it also times the whole path from
+text to the student's first action (``experiments.bench_text_pipeline``) into
+``experiments/results/text_latency.json`` (``--pipeline-out``).
 """
 
 from __future__ import annotations
@@ -57,6 +62,12 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument("--warmup", type=int, default=50)
     p.add_argument("--model-dir", type=Path, default=None)
     p.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    p.add_argument("--t2m-run", type=Path, default=None,
+                   help="text2motion run: also time text -> first student action")
+    p.add_argument("--student", type=Path, default=None,
+                   help="student.npz for the first action (default: a random default student)")
+    p.add_argument("--guidance", type=float, default=2.5)
+    p.add_argument("--pipeline-out", type=Path, default=None)
     return p.parse_args(argv)
 
 
@@ -101,6 +112,14 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         report["rows"].append({"stage": name, "batch": 1, **time_calls(fn, args.calls,
                                                                        args.warmup)})
         write_record(args.out, report)
+    if args.t2m_run is not None:
+        from experiments.bench_text_pipeline import DEFAULT_OUT as PIPELINE_OUT
+        from experiments.bench_text_pipeline import bench_pipeline, write_pipeline
+
+        pipeline = bench_pipeline(enc, args.t2m_run, args.prompt, args.calls, args.warmup,
+                                  args.student, args.guidance)
+        write_pipeline(report, pipeline, args.pipeline_out or PIPELINE_OUT)
+        report["pipeline"] = pipeline
     report["traces"] = enc.traces
     report["semantic_check"] = semantic_check(enc)
     report["loadavg_end"] = list(os.getloadavg())

@@ -4,6 +4,9 @@
 grouped ones (``train teacher``, ``bench env``, ...) included; a missing or unknown command
 prints the same table on stderr with exit code 2.
 
+A command whose optional dependencies are missing (the ``text`` extra and the MiniLM weights
+for the text commands) prints one ``error: ...`` line naming what to install, exit code 2.
+
 Bad input (a malformed motion file, a wrong joint count, an unsafe pickle, a bad config) ends
 with a one-line ``error: ...`` on stderr and exit code 2; nothing is written in that case.
 Training that stops on non-finite parameters, or a run none of whose checkpoints is usable,
@@ -24,7 +27,7 @@ import tyro
 # stdout silenced. It comes first so that no subcommand's import chain (brax, nets, student)
 # imports MJX loudly and stdout stays clean for --json output.
 import ghost_jax.envs.physics  # noqa: F401
-from ghost_jax.cli import export, motion, student, train
+from ghost_jax.cli import export, motion, student, text2motion, text_eval, train
 from ghost_jax.motion.clip import MotionFormatError
 from ghost_jax.robots.spec import RobotSpecError
 from ghost_jax.runs import NonFiniteParams, UnusableCheckpoints
@@ -38,21 +41,35 @@ class Motion:
 
 
 SUBCOMMANDS = {"motion": Motion, "eval": train.Eval, "export": export.Export,
-               "play": export.Play}
+               "play": export.Play, "generate": text2motion.Generate, "run": text2motion.RunText}
 # Groups whose members each have their own dataclass: NAME MEMBER [ARGS...].
 GROUPS = {
     "train": {"teacher": (train.TrainTeacher, train.run_train),
               "sweep": (train.TrainSweep, train.run_train_sweep),
               "latent": (student.TrainLatent, student.run_train_latent),
-              "student": (student.TrainStudent, student.run_train_student)},
+              "student": (student.TrainStudent, student.run_train_student),
+              "text2motion": (text2motion.TrainText2Motion, text2motion.run_train_text2motion),
+              "text-evaluator": (text_eval.TrainTextEvaluator,
+                                 text_eval.run_train_text_evaluator)},
     "student": {"eval": (student.EvalStudent, student.run_eval_student)},
 }
+
+
+def _eval_text2motion(cmd: text_eval.EvalText2Motion) -> int:
+    from ghost_jax.conditioning.text2motion.evaluator_adapter import load_generator
+
+    return text_eval.run_eval_text2motion(cmd, load_generator=load_generator)
+
+
+# ``eval MEMBER`` commands beside the plain ``eval`` (which takes a teacher run's flags).
+EVAL_MEMBERS = {"text2motion": (text_eval.EvalText2Motion, _eval_text2motion)}
 # Benchmarks live in experiments/ (not in the package); their own parsers take the arguments.
 BENCHMARKS = {
     "env": ("experiments.bench_env", "Env and physics steps/s against MuJoCo Playground's G1."),
     "ppo": ("experiments.bench_ppo", "PPO training steps/s against Brax PPO on the same env."),
     "student": ("experiments.bench_student", "Student action latency for 1, 2, 4 DDIM steps."),
-    "text": ("experiments.bench_text", "Text encoder (MiniLM) tokenise / encode latency, batch 1."),
+    "text": ("experiments.bench_text", "Text encoder latency; with --t2m-run, text -> first "
+             "student action (tokenise, encode, generate, act), batch 1."),
 }
 HELP_FLAGS = ("-h", "--help")
 
@@ -72,6 +89,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if argv[0] in GROUPS:
             return _group(argv[0], argv[1:])
+        if argv[0] == "eval" and argv[1:2] and argv[1] in EVAL_MEMBERS:
+            cls, run = EVAL_MEMBERS[argv[1]]
+            return run(tyro.cli(cls, args=argv[2:], prog=f"ghost-jax eval {argv[1]}"))
         if argv[0] == "eval" and export.wants_mujoco(argv[1:]):
             return export.run_eval_argv(argv[1:])  # sim-to-sim in CPU MuJoCo
         cmd = tyro.extras.subcommand_cli_from_dict(
@@ -82,8 +102,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             return motion.run(cmd.cmd)
         if isinstance(cmd, export.Export | export.Play):
             return export.run(cmd)
+        if isinstance(cmd, text2motion.Generate):
+            return text2motion.run_generate(cmd)
+        if isinstance(cmd, text2motion.RunText):
+            return text2motion.run_text(cmd)
         return train.run_eval(cmd)
     except USER_ERRORS as err:
+        return _error(err, 2)
+    except ImportError as err:  # an optional extra (``text``: tokenizers, weights) is missing
         return _error(err, 2)
     except (NonFiniteParams, UnusableCheckpoints) as err:  # the run's newest good state is kept
         return _error(err, 1)
@@ -107,6 +133,7 @@ def _commands() -> list[tuple[str, str]]:
     rows = [(name, purpose(cls)) for name, cls in SUBCOMMANDS.items()]
     rows += [(f"{group} {member}", purpose(cls))
              for group, members in GROUPS.items() for member, (cls, _) in members.items()]
+    rows += [(f"eval {member}", purpose(cls)) for member, (cls, _) in EVAL_MEMBERS.items()]
     rows += [(f"bench {name}", what) for name, (_, what) in BENCHMARKS.items()]
     return rows
 

@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 MAX_PROMPT_TOKENS = 128
+"""Longest prompt (MiniLM tokens, [CLS] and [SEP] included)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -53,6 +54,10 @@ class TrainText2Motion:
     steps_per_update: int = 50
     checkpoint_every: int = 10
     seed: int = 0
+    test_fold: int | None = None
+    """Hold out this fold of the captioned clips (the evaluator's split; default: none)."""
+    num_folds: int = 5
+    split_seed: int = 0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -107,18 +112,40 @@ def run_train_text2motion(cmd: TrainText2Motion, embedder: Any = None) -> int:
     cfg = Text2MotionRunConfig(latent_run=str(cmd.latent_run), captions=str(cmd.captions),
                                model=model, train=train, motions=cmd.motions,
                                motion_fps=cmd.fps, seed=cmd.seed, total_steps=cmd.steps,
-                               checkpoint_every=cmd.checkpoint_every, max_minutes=cmd.minutes)
+                               checkpoint_every=cmd.checkpoint_every, max_minutes=cmd.minutes,
+                               test_fold=cmd.test_fold, num_folds=cmd.num_folds,
+                               split_seed=cmd.split_seed)
     embedder = default_embedder() if embedder is None else embedder
     train_text2motion(cfg, cmd.out, embedder, resume=cmd.resume)
     print(f"run directory: {cmd.out} (config.json, checkpoints/, metrics.csv, tb/)")
     return 0
 
 
-def prompt_lengths(cmd: Generate, fps: float) -> tuple[list[str], list[int]]:
-    """The checked prompts and the control steps each covers; ValueError for bad flags."""
-    from ghost_jax.conditioning.text2motion.run import check_prompt_text
+def checked_prompt(text: str, flag: str, embedder: Any = None) -> str:
+    """``text`` stripped; ``TextInputError`` naming ``flag`` when it is empty, and (given an
+    embedder that counts tokens, as the MiniLM encoder does) ``PromptTooLong`` over
+    ``MAX_PROMPT_TOKENS``."""
+    from ghost_jax.conditioning.text.tokenize import TextInputError, validate_texts
 
-    prompts = [check_prompt_text(cmd.text, "--text")]
+    try:
+        validate_texts([text])
+        if hasattr(embedder, "check_prompt"):
+            embedder.check_prompt(text, MAX_PROMPT_TOKENS)
+    except TextInputError as err:
+        raise type(err)(f"{flag}: {err}") from None
+    return text.strip()
+
+
+def checked_prompts(text: str, then: str | None, embedder: Any = None) -> list[str]:
+    """The prompts of --text (and --then, when given), each through ``checked_prompt``."""
+    flags = [("--text", text)] + ([("--then", then)] if then is not None else [])
+    return [checked_prompt(t, flag, embedder) for flag, t in flags]
+
+
+def prompt_lengths(cmd: Generate, fps: float) -> tuple[list[str], list[int]]:
+    """The prompts (empty ones refused) and the control steps each covers; ValueError for bad
+    flags."""
+    prompts = checked_prompts(cmd.text, None)
     total = round(cmd.seconds * fps)
     if total < 4:
         raise ValueError(f"--seconds {cmd.seconds}: need at least 4 control steps")
@@ -126,30 +153,11 @@ def prompt_lengths(cmd: Generate, fps: float) -> tuple[list[str], list[int]]:
         raise ValueError("--then and --at go together: the second prompt and when it starts")
     if cmd.then is None:
         return prompts, [total]
-    prompts.append(check_prompt_text(cmd.then, "--then"))
+    prompts += checked_prompts(cmd.text, cmd.then)[1:]
     switch = round(cmd.at * fps)
     if not 0 < switch < total:
         raise ValueError(f"--at {cmd.at}: must lie inside the clip (0, {cmd.seconds}) s")
     return prompts, [switch, total - switch]
-
-
-def _check_prompts(text: str, then: str | None) -> None:
-    """``PromptError`` for an empty or too long --text (or --then, when given)."""
-    from ghost_jax.conditioning.text2motion.run import check_prompt_text
-
-    check_prompt_text(text, "--text")
-    if then is not None:
-        check_prompt_text(then, "--then")
-
-
-def _encoder_check(prompts: list[str]) -> None:
-    """The text encoder's own token-limit check, where that module is installed."""
-    try:
-        from ghost_jax.conditioning.text import check_prompt
-    except ImportError:
-        return
-    for p in prompts:
-        check_prompt(p, MAX_PROMPT_TOKENS)
 
 
 def render_clip(clip: Any, spec: Any, path: Path, width: int, height: int,
@@ -196,24 +204,24 @@ def run_generate(cmd: Generate, embedder: Any = None) -> int:
         generate,
         load_text2motion_run,
     )
-    from ghost_jax.conditioning.text2motion.sample import joint_jerk
     from ghost_jax.motion.formats import save_canonical
+    from ghost_jax.motion.kinematics import jerk_norm
     from ghost_jax.robots import load_robot
     from ghost_jax.runs import expect_kind
 
-    _check_prompts(cmd.text, cmd.then)  # before anything loads
+    checked_prompts(cmd.text, cmd.then)  # empty prompts: before anything loads
     fps = float(expect_kind(cmd.run, "text2motion")["fps"])
     prompts, lengths = prompt_lengths(cmd, fps)
     if cmd.guidance < 0:
         raise ValueError(f"--guidance {cmd.guidance}: must be >= 0")
-    _encoder_check(prompts)
-    run = load_text2motion_run(cmd.run)
     embedder = default_embedder() if embedder is None else embedder
+    checked_prompts(cmd.text, cmd.then, embedder)  # the encoder's token limit
+    run = load_text2motion_run(cmd.run)
     out = generate(run, embedder, prompts, lengths, jax.random.PRNGKey(cmd.seed), cmd.guidance,
                    cmd.sample_steps, name=cmd.out.name.split(".")[0])
     spec = load_robot(run.latent_config["robot"])
     path = save_canonical(out.clip, cmd.out, spec)
-    jerk = joint_jerk(out.clip.joint_pos, out.clip.fps)
+    jerk = jerk_norm(out.clip.joint_pos, out.clip.fps)
     summary = {"clip": str(path), "frames": out.clip.num_frames, "fps": out.clip.fps,
                "seconds": out.clip.num_frames / out.clip.fps, "prompts": prompts,
                "jerk_median": float(np.median(jerk)), "jerk_peak": float(jerk.max()),
@@ -288,12 +296,13 @@ def run_text(cmd: RunText, embedder: Any = None) -> int:
     from ghost_jax.export import StudentFile
     from ghost_jax.runs import expect_kind
 
-    _check_prompts(cmd.text, cmd.then)
+    checked_prompts(cmd.text, cmd.then)
     gen_cmd = Generate(run=cmd.generator, text=cmd.text, out=Path("unused.npz"),
                        then=cmd.then, at=cmd.at, seconds=cmd.seconds)
     prompts, lengths = prompt_lengths(gen_cmd, float(expect_kind(cmd.generator,
                                                                  "text2motion")["fps"]))
-    _encoder_check(prompts)
+    embedder = default_embedder() if embedder is None else embedder
+    checked_prompts(cmd.text, cmd.then, embedder)
     pf = resolve_policy(cmd.student)
     if not isinstance(pf, StudentFile):
         raise ValueError(f"{cmd.student}: a teacher policy; --student needs a student (it acts "
@@ -303,7 +312,6 @@ def run_text(cmd: RunText, embedder: Any = None) -> int:
     if source and Path(source).resolve() != Path(run.cfg.latent_run).resolve():
         print(f"note: the student was distilled with latent run {source}, the generator makes "
               f"latents of {run.cfg.latent_run}", file=sys.stderr)
-    embedder = default_embedder() if embedder is None else embedder
     out = generate(run, embedder, prompts, lengths, jax.random.PRNGKey(cmd.seed), cmd.guidance,
                    cmd.sample_steps, name="generated")
     if cmd.out is not None:

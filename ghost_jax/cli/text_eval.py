@@ -73,38 +73,33 @@ class EvalText2Motion:
     robot: str = "g1"
 
 
-def load_segments(path: Path) -> list[Any]:
-    """Caption segments from ``path`` with the project's caption loader."""
-    try:
-        from ghost_jax.motion.captions import load_captions
-    except ImportError as err:
-        raise ImportError(f"ghost_jax.motion.captions is not available ({err})") from None
-    return list(load_captions(Path(path)))
-
-
-def load_embedder() -> Any:
-    """The frozen sentence encoder (MiniLM) of ``ghost_jax.conditioning.text``."""
-    try:
-        from ghost_jax.conditioning.text import load_text_encoder
-    except ImportError as err:
-        raise ImportError(f"ghost_jax.conditioning.text is not available ({err}); install "
-                          "ghost_jax[text]") from None
-    return load_text_encoder()
-
-
-def _clips(robot: str, motions: Sequence[str], fps: float | None
-           ) -> tuple[RobotSpec, list[MotionClip]]:
+def _data(cmd: TrainTextEvaluator | EvalText2Motion, segments: Sequence[Any] | None
+          ) -> tuple[RobotSpec, list[MotionClip], list[Any]]:
+    """(robot, clips, caption segments). Without given ``segments``, those of ``cmd.captions``,
+    with the clips renamed to their caption keys (the names the segments use)."""
+    from ghost_jax.motion.captions import keyed_clips, load_captions
     from ghost_jax.motion.library import load_clips
     from ghost_jax.robots import load_robot
 
-    spec = load_robot(robot)
-    return spec, load_clips(spec, motions, fps)
+    spec = load_robot(cmd.robot)
+    clips = load_clips(spec, cmd.motions, cmd.fps)
+    if segments is not None:
+        return spec, clips, list(segments)
+    captions = load_captions(Path(cmd.captions))
+    return spec, keyed_clips(captions, clips), list(captions.segments)
+
+
+def load_embedder() -> Any:
+    """The frozen sentence encoder (MiniLM; ImportError naming the ``text`` extra without it)."""
+    from ghost_jax.conditioning.text import load_text_encoder
+
+    return load_text_encoder()
 
 
 def run_train_text_evaluator(cmd: TrainTextEvaluator, embedder: Any = None,
                              segments: Sequence[Any] | None = None) -> int:
     """Train and save the evaluator; ``embedder`` and ``segments`` default to the project's
-    text encoder and ``load_segments(cmd.captions)``."""
+    text encoder and the segments of ``cmd.captions``."""
     from ghost_jax.eval.text_motion import (
         EncoderConfig,
         TrainConfig,
@@ -116,8 +111,8 @@ def run_train_text_evaluator(cmd: TrainTextEvaluator, embedder: Any = None,
     )
     if (Path(cmd.out) / "config.json").exists():
         raise ValueError(f"{cmd.out}: already holds a saved evaluator; choose another --out")
-    spec, clips = _clips(cmd.robot, cmd.motions, cmd.fps)
-    segments = as_segments(load_segments(cmd.captions) if segments is None else segments)
+    spec, clips, segments = _data(cmd, segments)
+    segments = as_segments(segments)
     train_clips, test_clips = train_test_clips([s.clip for s in segments], cmd.num_folds,
                                                cmd.test_fold, cmd.split_seed)
     windows = WindowConfig(fps=cmd.eval_fps, window_s=cmd.window_s, stride_s=cmd.stride_s)
@@ -159,8 +154,7 @@ def run_eval_text2motion(cmd: EvalText2Motion, load_generator: GeneratorLoader =
         raise ValueError("--run real needs --out (there is no run directory to write into)")
     evaluator = load_evaluator(cmd.evaluator)
     split = read_run_config(cmd.evaluator).get("split", {})
-    spec, clips = _clips(cmd.robot, cmd.motions, cmd.fps)
-    segments = load_segments(cmd.captions) if segments is None else segments
+    spec, clips, segments = _data(cmd, segments)
     if cmd.run == REAL_RUN:
         generate = real_motion_generator(clips, segments, evaluator.windows.fps)
     else:

@@ -14,7 +14,10 @@ import dataclasses
 import json
 import math
 import re
+from collections.abc import Sequence
 from pathlib import Path
+
+from ghost_jax.motion.clip import MotionClip
 
 CAPTIONS_VERSION = 1
 DEFAULT_CAPTIONS = Path(__file__).resolve().parent.parent / "data" / "captions" / "captions.json"
@@ -107,6 +110,12 @@ class CaptionSet:
         """One clip's record (see ``clip_key`` for the name)."""
         key = self.clip_key(stem_or_key, source)
         return next(c for c in self.clips if c.key == key)
+
+
+def keyed_clips(captions: CaptionSet, clips: Sequence[MotionClip]) -> list[MotionClip]:
+    """``clips`` renamed to their caption keys (``clip_key`` of name and source), so that a
+    segment's ``clip`` names its clip; CaptionError for a clip without captions."""
+    return [dataclasses.replace(c, name=captions.clip_key(c.name, c.source)) for c in clips]
 
 
 def _source_matches(key: str, source: str) -> bool:

@@ -62,6 +62,14 @@ def finite_difference(x: np.ndarray, dt: float) -> np.ndarray:
     return np.gradient(x, dt, axis=0)
 
 
+def jerk_norm(x: np.ndarray, fps: float) -> np.ndarray:
+    """(T − 3, ...) ‖Δ³x‖·fps³ of samples x (T, ..., D) at ``fps``, the norm over the last
+    axis: entry i spans frames i .. i + 3 (joint angles (T, J): rad/s³; positions (T, K, 3):
+    m/s³ per body)."""
+    x = np.asarray(x, np.float64)
+    return np.linalg.norm(np.diff(x, n=3, axis=0), axis=-1) * fps**3
+
+
 def angular_velocity(quat_wxyz: np.ndarray, dt: float) -> np.ndarray:
     """World-frame angular velocity (T, ..., 3) of a (T, ..., 4) wxyz quaternion sequence.
 

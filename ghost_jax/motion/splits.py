@@ -5,13 +5,20 @@ relative to the dataset's root folder (for g1_moves: ``dance/J_Dance1_Modern`` i
 ``<root>/dance/J_Dance1_Modern.csv.gz``). The clips themselves are not shipped; a split only
 says which clips a teacher may train on and which it must never see, so that a generalisation
 figure means the same thing in every run.
+
+K-fold splits of captioned clips (``kfold_clips``, ``train_test_clips``) are by clip, never by
+window: the text-motion evaluator and the text-to-motion generator (``--test-fold``) hold out
+the same clips, so a generator evaluated on a fold has not seen its clips' captions.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
+from collections.abc import Iterable, Sequence
 from pathlib import Path
+
+import numpy as np
 
 from ghost_jax.motion.clip import MotionFormatError
 
@@ -84,3 +91,37 @@ def split_paths(split: MotionSplit, root: str | Path, part: str) -> list[Path]:
         raise FileNotFoundError(f"{root}: {len(missing)} clips of split {split.name!r} "
                                 f"({part}) not found, e.g. {missing[0]}")
     return paths
+
+
+def kfold_clips(clip_names: Sequence[str], num_folds: int, seed: int = 0
+                ) -> tuple[tuple[str, ...], ...]:
+    """Deterministic k-fold of the distinct clip names: sorted, shuffled by ``seed``, dealt
+    round-robin (fold sizes differ by at most one)."""
+    names = sorted(set(clip_names))
+    if not 2 <= num_folds <= len(names):
+        raise ValueError(f"num_folds must be in [2, {len(names)}] for {len(names)} clips, got "
+                         f"{num_folds}")
+    order = np.random.default_rng(seed).permutation(len(names))
+    return tuple(tuple(sorted(names[i] for i in order[f::num_folds])) for f in range(num_folds))
+
+
+def check_disjoint(*groups: Iterable[str]) -> None:
+    """ValueError naming a clip that is in two of ``groups`` (folds, train vs test, ...)."""
+    seen: dict[str, int] = {}
+    for g, group in enumerate(groups):
+        for name in group:
+            if name in seen and seen[name] != g:
+                raise ValueError(f"clip {name!r} is in groups {seen[name]} and {g}: splits must "
+                                 "be by clip")
+            seen[name] = g
+
+
+def train_test_clips(clip_names: Sequence[str], num_folds: int, test_fold: int, seed: int = 0
+                     ) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """(train clips, test clips): fold ``test_fold`` of ``kfold_clips`` is held out."""
+    folds = kfold_clips(clip_names, num_folds, seed)
+    if not 0 <= test_fold < num_folds:
+        raise ValueError(f"test_fold must be in [0, {num_folds}), got {test_fold}")
+    check_disjoint(*folds)
+    train = tuple(sorted(n for f, fold in enumerate(folds) if f != test_fold for n in fold))
+    return train, folds[test_fold]

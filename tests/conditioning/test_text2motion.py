@@ -4,6 +4,7 @@ jerk, and the run directory and CLI (train, refuse, resume, generate, prompt err
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import re
 import zlib
@@ -18,6 +19,7 @@ import tyro
 from ghost_jax.cli.text2motion import Generate, TrainText2Motion, run_generate
 from ghost_jax.cli.text2motion import run_train_text2motion as run_train
 from ghost_jax.conditioning.motion_ae import FeatureStats, MotionAETrainConfig
+from ghost_jax.conditioning.text.tokenize import TextInputError
 from ghost_jax.conditioning.text2motion import (
     MotionDenoiser,
     SegmentTable,
@@ -31,9 +33,8 @@ from ghost_jax.conditioning.text2motion import (
     sample_windows,
     switch_jerk,
 )
-from ghost_jax.conditioning.text2motion.captions import read_segments
-from ghost_jax.conditioning.text2motion.run import PromptError
 from ghost_jax.conditioning.text2motion.train import Data
+from ghost_jax.motion.captions import load_captions
 from ghost_jax.student.sampler import ddim_sample
 
 
@@ -190,7 +191,7 @@ def _captions(path, spec):
                       "eval": [w[0] + " slowly", "the robot does: " + w[1]]}]}
         for name, w in words.items()}
     clips["g1_moves/dance/not_in_library"] = {
-        "source": "x", "licence": "CC-BY-4.0", "fps": 60.0, "frames": 60,
+        "source": "x", "licence": "CC-BY-4.0", "fps": 60.0, "frames": 61,
         "segments": [{"start_s": 0.0, "end_s": 1.0, "train": ["a", "b", "c"],
                       "eval": ["d", "e"]}]}
     path.write_text(json.dumps({"version": 1, "clips": clips}))
@@ -228,7 +229,7 @@ def test_table_matches_builtin_clips_and_skips_others(t2m_run):
 
     root, _ = t2m_run
     lib = library_of("g1", (), None)
-    table, report = build_table(read_segments(root / "captions.json"), lib, BagOfWords())
+    table, report = build_table(load_captions(root / "captions.json").segments, lib, BagOfWords())
     assert report["segments"] == 2 and report["rows"] == 6
     assert report["unmatched"] == ["g1_moves/dance/not_in_library"]
     clip = lib.clip_names.index("squat")
@@ -289,13 +290,12 @@ def test_generate_writes_a_clip_with_a_switch(t2m_run, tmp_path, capsys):
 
 @pytest.mark.parametrize("flags, flag", [
     (["--text", ""], "--text"), (["--text", "   "], "--text"),
-    (["--text", " ".join(["word"] * 65)], "--text"),
     (["--text", "wave", "--then", " ", "--at", "1.0"], "--then"),
 ])
 def test_bad_prompts_are_refused_before_anything_loads(tmp_path, flags, flag):
     cmd = tyro.cli(Generate, args=["--run", str(tmp_path / "no_run"), "--out",
                                    str(tmp_path / "x.npz"), *flags])
-    with pytest.raises(PromptError, match=flag):
+    with pytest.raises(TextInputError, match=flag):
         run_generate(cmd, embedder=BagOfWords())
     assert not (tmp_path / "x.npz").exists()
 
@@ -352,3 +352,52 @@ def test_run_text_drives_a_student_on_generated_latents(t2m_run, tmp_path, capsy
     out = capsys.readouterr().out
     assert load_motion(tmp_path / "reference.npz").num_frames == 20
     assert re.search(r"squat down: \d+ steps, E_mpkpe \d+\.\d+ m", out), out
+
+
+# ------------------------------------------------- the clip split and the evaluator's adapter
+def test_training_segments_leave_out_the_held_out_fold():
+    from ghost_jax.conditioning.text2motion.run import Text2MotionRunConfig, training_segments
+    from ghost_jax.motion.captions import CaptionSegment
+    from ghost_jax.motion.splits import train_test_clips
+
+    segs = [CaptionSegment(f"builtin/c{i}", float(j), j + 1.0, ("a", "b", "c"), ("d", "e"))
+            for i in range(5) for j in range(2)]
+    cfg = Text2MotionRunConfig(latent_run="x", captions="y", test_fold=1, num_folds=2)
+    kept, held = training_segments(segs, cfg)
+    _, expect = train_test_clips([s.clip for s in segs], 2, 1, 0)
+    assert held == expect and 0 < len(held) < 5
+    assert {s.clip for s in kept} == {s.clip for s in segs} - set(held)
+    assert len(kept) == 2 * (5 - len(held))
+    assert training_segments(segs, dataclasses.replace(cfg, test_fold=None)) == (segs, ())
+
+
+def test_control_steps_cover_the_evaluator_window():
+    from ghost_jax.conditioning.text2motion.evaluator_adapter import control_steps
+
+    # 60 frames at 30 fps span 59/30 s; at 50 Hz that is 98.33 -> 99 steps, + 2 of slack.
+    assert control_steps(60, 30.0, 50.0) == 101
+    assert control_steps(10, 10.0, 10.0) == 11
+
+
+def test_adapter_generates_fresh_clips_long_enough(t2m_run):
+    from ghost_jax.conditioning.text2motion.evaluator_adapter import load_generator
+    from ghost_jax.robots import load_robot
+
+    root, _ = t2m_run
+    generate = load_generator(root / "run", load_robot("g1"), 10.0, embedder=BagOfWords())
+    a, b = generate(["squat down", "squat down"], 12)
+    for clip in (a, b):
+        assert (clip.num_frames - 1) / clip.fps >= 11 / 10.0 and clip.text == "squat down"
+        assert np.all(np.isfinite(clip.joint_pos))
+    assert not np.allclose(a.joint_pos, b.joint_pos)  # fresh keys: two samples
+
+
+def test_adapter_refuses_another_robot(t2m_run):
+    from types import SimpleNamespace
+
+    from ghost_jax.conditioning.text2motion.evaluator_adapter import load_generator
+
+    root, _ = t2m_run
+    other = SimpleNamespace(name="h1")  # the adapter reads only the robot's name
+    with pytest.raises(ValueError, match="robot 'g1'"):
+        load_generator(root / "run", other, 10.0, embedder=BagOfWords())

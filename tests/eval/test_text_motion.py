@@ -19,10 +19,7 @@ from ghost_jax.eval.text_motion.data import (
     CaptionError,
     WindowConfig,
     as_segment,
-    check_disjoint,
-    kfold_clips,
     segment_windows,
-    train_test_clips,
     window_starts,
 )
 from ghost_jax.eval.text_motion.features import clip_bodies, frame_features, heading_yaw
@@ -42,6 +39,7 @@ from ghost_jax.eval.text_motion.training import (
     load_evaluator,
     save_evaluator,
 )
+from ghost_jax.motion.splits import check_disjoint, kfold_clips, train_test_clips
 
 
 def toy_embed(texts: list[str]) -> np.ndarray:

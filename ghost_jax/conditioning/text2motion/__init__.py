@@ -24,7 +24,6 @@ from ghost_jax.conditioning.text2motion.model import MotionDenoiser, Text2Motion
 from ghost_jax.conditioning.text2motion.sample import (
     generate_latents,
     guided_x0,
-    joint_jerk,
     plan_windows,
     sample_window,
     switch_jerk,
@@ -50,7 +49,6 @@ __all__ = [
     "ema_update",
     "generate_latents",
     "guided_x0",
-    "joint_jerk",
     "make_train",
     "plan_windows",
     "sample_window",

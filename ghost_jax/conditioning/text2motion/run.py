@@ -44,12 +44,13 @@ from ghost_jax.conditioning.motion_ae import (
     feature_slices,
     feature_stats,
 )
-from ghost_jax.conditioning.text2motion.captions import read_segments
 from ghost_jax.conditioning.text2motion.data import SegmentLike, TextEmbedder, build_table
 from ghost_jax.conditioning.text2motion.model import Text2MotionConfig
 from ghost_jax.conditioning.text2motion.sample import generate_latents, switch_jerk
 from ghost_jax.conditioning.text2motion.train import Data, T2MState, T2MTrainConfig, make_train
+from ghost_jax.motion.captions import load_captions
 from ghost_jax.motion.clip import MotionClip
+from ghost_jax.motion.splits import train_test_clips
 from ghost_jax.run_log import RunLog
 from ghost_jax.runs import (
     Log,
@@ -78,6 +79,9 @@ class Text2MotionRunConfig:
       total_steps: gradient steps (rounded up to whole updates).
       checkpoint_every: updates between checkpoints; keep: checkpoints kept.
       max_minutes: wall-clock budget of this call (checkpoint, then stop).
+      test_fold, num_folds, split_seed: hold out fold ``test_fold`` of the captioned clips
+        (``motion.splits.train_test_clips``, the evaluator's split) from training; None:
+        train on every clip.
     """
 
     latent_run: str
@@ -91,6 +95,9 @@ class Text2MotionRunConfig:
     checkpoint_every: int = 10
     keep: int = 3
     max_minutes: float | None = None
+    test_fold: int | None = None
+    num_folds: int = 5
+    split_seed: int = 0
 
     def num_updates(self) -> int:
         return max(1, -(-self.total_steps // self.train.steps_per_update))
@@ -147,6 +154,16 @@ def _latents(cfg: Text2MotionRunConfig) -> tuple[Any, MotionAE, MotionAEParams, 
     return lib, ae, ae_params, latent_cfg
 
 
+def training_segments(segments: Sequence[SegmentLike], cfg: Text2MotionRunConfig
+                      ) -> tuple[list[SegmentLike], tuple[str, ...]]:
+    """(segments of the training clips, held-out clip keys) under ``cfg``'s fold split."""
+    if cfg.test_fold is None:
+        return list(segments), ()
+    _, test = train_test_clips([s.clip for s in segments], cfg.num_folds, cfg.test_fold,
+                               cfg.split_seed)
+    return [s for s in segments if s.clip not in set(test)], test
+
+
 def _saved(state: T2MState) -> dict:
     return {"net": state.net, "ema": state.ema, "opt_state": state.opt_state,
             "stats": state.stats, "key": state.key, "step": state.step}
@@ -178,7 +195,12 @@ def train_text2motion(
     cfg = dataclasses.replace(cfg, model=dataclasses.replace(
         cfg.model, latent_dim=ae.latent_dim, text_dim=int(embedder.dim)))
     check_config(cfg)
-    segments = list(read_segments(Path(cfg.captions)) if segments is None else segments)
+    segments = list(load_captions(Path(cfg.captions)).segments if segments is None
+                    else segments)
+    segments, held_clips = training_segments(segments, cfg)
+    if held_clips:
+        log(f"holding out fold {cfg.test_fold} of {cfg.num_folds} (split seed "
+            f"{cfg.split_seed}): {len(held_clips)} clips")
     table, report = build_table(segments, lib, embedder, "train")
     if table is None:
         raise ValueError(f"{cfg.captions}: no captioned segment names a clip of the motion "
@@ -209,7 +231,7 @@ def train_text2motion(
     encoder = {"name": getattr(embedder, "name", type(embedder).__name__),
                "dim": int(embedder.dim)}
     extra = {"fps": lib.fps, "text_encoder": encoder,
-             "data": {"train": report, "eval": held_report}}
+             "data": {"train": report, "eval": held_report, "held_out_clips": list(held_clips)}}
     (run_dir / "config.json").write_text(json.dumps(config_to_dict(cfg, extra), indent=1))
     update = jax.jit(trainer.update, donate_argnums=(0,))
     held_out = jax.jit(trainer.held_out)
@@ -298,32 +320,9 @@ def generate(
                      jerk=[switch_jerk(q, fps, s) for s in switches])
 
 
-class PromptError(ValueError):
-    """A prompt cannot be used (empty or too long)."""
-
-
-MAX_PROMPT_WORDS = 64
-
-
-def check_prompt_text(text: str | None, flag: str = "--text",
-                      max_words: int = MAX_PROMPT_WORDS) -> str:
-    """The stripped prompt; ``PromptError`` naming ``flag`` when it is empty or has more than
-    ``max_words`` words (the text encoder's own token limit is checked where it loads)."""
-    stripped = (text or "").strip()
-    if not stripped:
-        raise PromptError(f"{flag}: empty prompt; describe the motion, e.g. 'wave the right "
-                          "hand'")
-    words = len(stripped.split())
-    if words > max_words:
-        raise PromptError(f"{flag}: prompt of {words} words is too long (at most {max_words})")
-    return stripped
-
-
 def default_embedder() -> TextEmbedder:
-    """The project's text encoder (``ghost_jax.conditioning.text``), loaded on first use."""
-    try:
-        from ghost_jax.conditioning.text import load_text_encoder
-    except ImportError as err:
-        raise ImportError(f"the text encoder is not available ({err}): install "
-                          "ghost_jax[text]") from None
+    """The project's text encoder (MiniLM, ``ghost_jax.conditioning.text``); its
+    ``MissingTextDependency`` (an ImportError naming the install commands) without the extra."""
+    from ghost_jax.conditioning.text import load_text_encoder
+
     return load_text_encoder()

@@ -25,6 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ghost_jax.conditioning.text2motion.model import MotionDenoiser, Text2MotionConfig
+from ghost_jax.motion.kinematics import jerk_norm
 from ghost_jax.student.sampler import ddim_sample
 from ghost_jax.student.schedule import DiffusionSchedule
 
@@ -72,6 +73,10 @@ def plan_windows(lengths: Sequence[int], window: int, overlap: int) -> list[tupl
     return plan
 
 
+# One jitted sampler for every call (a jax.jit made per call would trace and compile again).
+_SAMPLE_WINDOW = jax.jit(sample_window, static_argnums=(0, 8))
+
+
 def generate_latents(
     cfg: Text2MotionConfig, net: Any, sched: DiffusionSchedule, key: jax.Array,
     texts: np.ndarray, lengths: Sequence[int], guidance: float = 2.5,
@@ -79,7 +84,7 @@ def generate_latents(
 ) -> tuple[np.ndarray, list[int]]:
     """Standardised latents (sum(lengths), L) for prompt embeddings texts (P, D), prompt p
     covering ``lengths[p]`` frames, and the frames where prompts 2.. begin."""
-    sample = jax.jit(sample_window, static_argnums=(0, 8))
+    sample = _SAMPLE_WINDOW
     total = int(sum(lengths))
     out = np.zeros((total, cfg.latent_dim), np.float32)
     for i, (p, start, known) in enumerate(plan_windows(lengths, cfg.window, cfg.overlap)):
@@ -95,17 +100,11 @@ def generate_latents(
     return out, switches
 
 
-def joint_jerk(joint_pos: np.ndarray, fps: float) -> np.ndarray:
-    """(T − 3,) ‖Δ³q‖·fps³ of joint angles (T, J): entry i spans frames i .. i + 3."""
-    q = np.asarray(joint_pos, np.float64)
-    return np.linalg.norm(np.diff(q, n=3, axis=0), axis=-1) * fps**3
-
-
 def switch_jerk(joint_pos: np.ndarray, fps: float, switch: int, radius: int = 5) -> dict:
     """Jerk at a switch frame vs elsewhere: ``switch_peak`` (max over stencils touching frames
     switch − radius .. switch + radius), ``within_peak`` and ``within_median`` (over the other
     stencils, i.e. inside one prompt; chain seams of one prompt included), rad/s³."""
-    j = joint_jerk(joint_pos, fps)
+    j = jerk_norm(joint_pos, fps)
     first = np.arange(len(j))
     near = (first + 3 >= switch - radius) & (first <= switch + radius)
     far = j[~near]

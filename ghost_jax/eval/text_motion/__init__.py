@@ -8,9 +8,6 @@ from ghost_jax.eval.text_motion.data import (
     Segment,
     WindowConfig,
     as_segments,
-    check_disjoint,
-    kfold_clips,
-    train_test_clips,
 )
 from ghost_jax.eval.text_motion.model import EncoderConfig, TextMotionEvaluator, TrainConfig
 from ghost_jax.eval.text_motion.protocol import (
@@ -25,6 +22,7 @@ from ghost_jax.eval.text_motion.training import (
     save_evaluator,
     train_evaluator,
 )
+from ghost_jax.motion.splits import check_disjoint, kfold_clips, train_test_clips
 
 __all__ = [
     "CaptionError", "EncoderConfig", "GenerateFn", "ProtocolConfig", "Segment",

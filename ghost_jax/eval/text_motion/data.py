@@ -1,18 +1,19 @@
-"""Caption segments, clip-level folds and the motion windows of a set of segments.
+"""Caption segments and the motion windows of a set of segments.
 
 A caption segment is ``(clip, start_s, end_s, train, eval)``: a clip name, a time range in
 seconds, the captions the evaluator may train on and held-out paraphrases for evaluation.
 Any object with those attributes (or a 5-tuple in that order) is accepted.
 
-Splits are by clip, never by window or segment: every window and caption of a clip lands in the
-same fold, so a held-out fold shares no frame with the training folds.
+Splits are by clip, never by window or segment (``ghost_jax.motion.splits``): every window
+and caption of a clip lands in the same fold, so a held-out fold shares no frame with the
+training folds.
 """
 
 from __future__ import annotations
 
 import dataclasses
 from collections.abc import Iterable, Sequence
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 
@@ -23,6 +24,7 @@ from ghost_jax.eval.text_motion.features import (
     frame_features,
     window_starts,
 )
+from ghost_jax.motion.captions import CaptionSegment
 from ghost_jax.motion.clip import MotionClip
 from ghost_jax.robots.spec import RobotSpec
 
@@ -31,14 +33,9 @@ class CaptionError(ValueError):
     """A caption segment is malformed or names a clip that is not given."""
 
 
-class Segment(NamedTuple):
-    """One captioned time range of a clip (seconds, inclusive)."""
-
-    clip: str
-    start_s: float
-    end_s: float
-    train: tuple[str, ...]
-    eval: tuple[str, ...]
+# One segment type across the project: the captions loader's (clip key, start_s, end_s, train
+# captions, eval paraphrases).
+Segment = CaptionSegment
 
 
 def as_segment(obj: Any) -> Segment:
@@ -60,40 +57,6 @@ def as_segment(obj: Any) -> Segment:
 
 def as_segments(objs: Iterable[Any]) -> tuple[Segment, ...]:
     return tuple(as_segment(o) for o in objs)
-
-
-def kfold_clips(clip_names: Sequence[str], num_folds: int, seed: int = 0
-                ) -> tuple[tuple[str, ...], ...]:
-    """Deterministic k-fold of the distinct clip names: sorted, shuffled by ``seed``, dealt
-    round-robin (fold sizes differ by at most one)."""
-    names = sorted(set(clip_names))
-    if not 2 <= num_folds <= len(names):
-        raise ValueError(f"num_folds must be in [2, {len(names)}] for {len(names)} clips, got "
-                         f"{num_folds}")
-    order = np.random.default_rng(seed).permutation(len(names))
-    return tuple(tuple(sorted(names[i] for i in order[f::num_folds])) for f in range(num_folds))
-
-
-def check_disjoint(*groups: Iterable[str]) -> None:
-    """ValueError naming a clip that is in two of ``groups`` (folds, train vs test, ...)."""
-    seen: dict[str, int] = {}
-    for g, group in enumerate(groups):
-        for name in group:
-            if name in seen and seen[name] != g:
-                raise ValueError(f"clip {name!r} is in groups {seen[name]} and {g}: splits must "
-                                 "be by clip")
-            seen[name] = g
-
-
-def train_test_clips(clip_names: Sequence[str], num_folds: int, test_fold: int, seed: int = 0
-                     ) -> tuple[tuple[str, ...], tuple[str, ...]]:
-    """(train clips, test clips): fold ``test_fold`` of ``kfold_clips`` is held out."""
-    folds = kfold_clips(clip_names, num_folds, seed)
-    if not 0 <= test_fold < num_folds:
-        raise ValueError(f"test_fold must be in [0, {num_folds}), got {test_fold}")
-    check_disjoint(*folds)
-    train = tuple(sorted(n for f, fold in enumerate(folds) if f != test_fold for n in fold))
-    return train, folds[test_fold]
 
 
 @dataclasses.dataclass(frozen=True)

@@ -45,6 +45,8 @@ from collections.abc import Callable, Sequence
 import numpy as np
 from scipy.special import gammaln
 
+from ghost_jax.motion.kinematics import jerk_norm
+
 CONTACT_HEIGHT = 0.05  # m, sole site height below which a foot counts as in contact
 SKATE_SPEED = 0.1  # m/s, horizontal speed of a foot in contact that counts as skating
 
@@ -226,6 +228,5 @@ def jerk(body_pos: np.ndarray, fps: float) -> dict[str, float]:
     if body_pos.ndim != 3 or body_pos.shape[2] != 3 or body_pos.shape[0] < 4:
         raise MetricInputError(f"body positions must be (T >= 4, K, 3), got {body_pos.shape}")
     _check_finite("body positions", body_pos)
-    third = (body_pos[3:] - 3.0 * body_pos[2:-1] + 3.0 * body_pos[1:-2] - body_pos[:-3]) * fps**3
-    norm = np.linalg.norm(third, axis=-1)
+    norm = jerk_norm(body_pos, fps)  # (T - 3, K)
     return {"jerk_mean": float(norm.mean()), "jerk_peak": float(norm.max())}

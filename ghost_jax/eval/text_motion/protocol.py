@@ -2,7 +2,7 @@
 for held-out paraphrases, and measure (definitions in ``metrics``).
 
 Protocol (``run_protocol``):
-  1. The captioned clips are split into ``num_folds`` folds by clip (``data.kfold_clips``);
+  1. The captioned clips are split into ``num_folds`` folds by clip (``motion.splits``);
      fold ``test_fold`` is held out. The evaluator trains on the TRAINING captions of the other
      folds' segments; a given evaluator that saw any held-out clip is refused.
   2. Queries: every EVAL caption of every held-out segment that has a real window.
@@ -39,10 +39,8 @@ from ghost_jax.eval.text_motion.data import (
     WindowSet,
     as_segments,
     captions_of,
-    check_disjoint,
     clip_windows,
     segment_windows,
-    train_test_clips,
 )
 from ghost_jax.eval.text_motion.model import (
     DEFAULT_ENCODER,
@@ -53,6 +51,7 @@ from ghost_jax.eval.text_motion.model import (
 )
 from ghost_jax.eval.text_motion.training import Log, embed_texts, train_evaluator
 from ghost_jax.motion.clip import MotionClip
+from ghost_jax.motion.splits import check_disjoint, train_test_clips
 from ghost_jax.robots.spec import RobotSpec
 
 # generate(texts, num_frames) -> one MotionClip per text (joint space, any fps) lasting at least

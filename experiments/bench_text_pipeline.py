@@ -1,0 +1,141 @@
+"""Text -> first action latency: tokenise, encode (MiniLM), generate the first latent window
+(DDIM with classifier-free guidance, ``text2motion.sample.sample_window``), and the student's
+first action on the first generated latent (``NumpyStudent.act``), batch 1 on the CPU.
+
+Rows (median wall of ``--calls`` calls after ``--warmup``; p10/p90/mean kept):
+
+* ``tokenize``: ``encoder.tokenizer([prompt])``;
+* ``encode``: the jitted MiniLM forward + pooling on those ids (host NumPy in and out);
+* ``generate``: the first window of ``generate_latents`` (a fresh key each call: the prompt's
+  first window of ``window`` latents from noise, ``sample_steps`` DDIM steps, each two denoiser
+  passes for guidance), destandardised;
+* ``first_action``: the student's action on latent 0 of that window and a proprio vector;
+* ``text_to_first_action``: all four chained, the embedding cache bypassed (``_encode``).
+
+The student is the ``--student`` file when given; otherwise a randomly initialised student of
+``StudentConfig``'s default architecture on the generator's latent size (its weights do not
+change its latency; the record says which). Writes ``experiments/results/text_latency.json``.
+
+    python -m experiments.bench_text --t2m-run runs/t2m
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from experiments.bench_student import Setup, proprio_norm, student_variables, time_calls
+from experiments.records import write_record
+
+DEFAULT_OUT = Path(__file__).resolve().parent / "results" / "text_latency.json"
+
+
+def random_student(latent_dim: int, num_joints: int, seed: int = 0) -> tuple[Any, dict]:
+    """A ``NumpyStudent`` of the default ``StudentConfig`` (diffusion) with random weights
+    (``bench_student.student_variables``) and its description."""
+    from ghost_jax.envs.observations import proprio_sizes
+    from ghost_jax.export.numpy_student import StudentArch, build_student, student_params
+    from ghost_jax.student.dagger import StudentConfig
+
+    cfg = StudentConfig()
+    setup = Setup(env=None, action=num_joints, latent=latent_dim,
+                  proprio=cfg.history * sum(proprio_sizes(num_joints).values()), cfg=cfg)
+    variables = student_variables(setup, cfg.kind, seed)
+    student = build_student(StudentArch.from_config(cfg, setup.action),
+                            student_params(variables, proprio_norm(setup, seed)))
+    info = {"source": "random init (no trained student file given): latency only",
+            "kind": cfg.kind, "width": cfg.width, "depth": cfg.depth,
+            "ddim_steps": cfg.ddim_steps, "proprio": setup.proprio, "action": setup.action}
+    return student, info
+
+
+def file_student(path: Path) -> tuple[Any, dict]:
+    from ghost_jax.export.student_file import load_student_file
+
+    sf = load_student_file(path)
+    return sf.student, {"source": str(path), "latent_dim": sf.latent_dim,
+                        "proprio": sf.proprio_size}
+
+
+def bench_pipeline(enc: Any, run_dir: Path, prompt: str, calls: int, warmup: int,
+                   student_path: Path | None = None, guidance: float = 2.5,
+                   seed: int = 0) -> dict[str, Any]:
+    """The record's ``pipeline`` part: rows, compile times, the generator and the student."""
+    from ghost_jax.conditioning.text2motion.run import load_text2motion_run
+    from ghost_jax.conditioning.text2motion.sample import _SAMPLE_WINDOW
+    from ghost_jax.student.schedule import cosine_schedule
+
+    run = load_text2motion_run(run_dir)
+    cfg = run.cfg.model
+    sched = cosine_schedule(cfg.diffusion_steps)
+    if student_path is not None:
+        student, student_info = file_student(student_path)
+    else:
+        student, student_info = random_student(cfg.latent_dim,
+                                               int(run.latent_config["num_joints"]), seed)
+    rng = np.random.default_rng(seed)
+    proprio = rng.standard_normal((1, student_info["proprio"]), dtype=np.float32)
+    action = int(student.arch.action_dim)
+    prefix = jnp.zeros((1, cfg.window, cfg.latent_dim))
+    mask = jnp.zeros((1, cfg.window))
+    key = jax.random.PRNGKey(seed)
+
+    def generate(text: np.ndarray, i: int) -> np.ndarray:
+        z = _SAMPLE_WINDOW(cfg, run.net, sched, jax.random.fold_in(key, i), jnp.asarray(text),
+                           prefix, mask, guidance, None)
+        return np.asarray(run.stats.destandardize(z[0]))
+
+    def first_action(latents: np.ndarray, i: int) -> np.ndarray:
+        noise = np.random.default_rng(i).standard_normal((1, action), dtype=np.float32)
+        return student.act(latents[:1], proprio, noise)
+
+    batch = enc.tokenizer([prompt])
+    text = np.asarray(enc.forward(batch.ids, batch.mask), np.float32)
+    t0 = time.perf_counter()
+    latents = generate(text, 0)
+    compile_s = time.perf_counter() - t0
+    first_action(latents, 0)
+
+    def chain(i: int) -> np.ndarray:
+        return first_action(generate(np.asarray(enc._encode([prompt]), np.float32), i), i)
+
+    rows = {"tokenize": lambda i: enc.tokenizer([prompt]),
+            "encode": lambda i: np.asarray(enc.forward(batch.ids, batch.mask)),
+            "generate": lambda i: generate(text, i),
+            "first_action": lambda i: first_action(latents, i),
+            "text_to_first_action": chain}
+    out = []
+    for name, fn in rows.items():
+        n = calls if name in ("tokenize", "encode", "first_action") else max(calls // 5, 5)
+        out.append({"stage": name, "batch": 1, **time_calls(fn, n, min(warmup, n))})
+        print(f"[bench_text] {name:>20}: {out[-1]['median_ms']:.2f} ms "
+              f"(p10 {out[-1]['p10_ms']:.2f}, p90 {out[-1]['p90_ms']:.2f})", flush=True)
+    split = {r["stage"]: r["median_ms"] for r in out}
+    return {
+        "rows": out, "generate_compile_s": compile_s,
+        "sum_of_stage_medians_ms": sum(split[s] for s in ("tokenize", "encode", "generate",
+                                                           "first_action")),
+        "goal_ms": 50.0,
+        "generator": {"run": str(run_dir), "step": run.step, "window": cfg.window,
+                      "latent_dim": cfg.latent_dim, "width": cfg.width, "depth": cfg.depth,
+                      "sample_steps": cfg.sample_steps, "guidance": guidance,
+                      "denoiser_passes_per_step": 2 if guidance not in (0.0, 1.0) else 1},
+        "student": student_info,
+    }
+
+
+def write_pipeline(report: dict[str, Any], pipeline: dict[str, Any], out: Path) -> None:
+    """The encoder record's provenance with the pipeline rows, written to ``out``."""
+    keep = ("device", "cpu", "cpu_count", "cpu_simd", "platform", "date", "commit", "command",
+            "versions", "env_vars", "loadavg_start", "model", "prompt", "load_s")
+    record = {k: report[k] for k in keep if k in report}
+    record = {**record, "device": "2-core dev CPU" if os.cpu_count() == 2 else record["device"],
+              "timing": "median wall of timed calls after warm-up, batch 1, host NumPy in and "
+                        "out", **pipeline, "loadavg_end": list(os.getloadavg())}
+    write_record(out, record)
