@@ -72,6 +72,9 @@ def bench_pipeline(enc: Any, run_dir: Path, prompt: str, calls: int, warmup: int
     from ghost_jax.student.schedule import cosine_schedule
 
     run = load_text2motion_run(run_dir)
+    if run.text_dim != enc.dim:
+        raise ValueError(f"{run_dir}: trained on {run.text_dim}-d text embeddings, the encoder "
+                         f"gives {enc.dim}-d ones")
     cfg = run.cfg.model
     sched = cosine_schedule(cfg.diffusion_steps)
     if student_path is not None:
