@@ -374,9 +374,10 @@ def test_training_segments_leave_out_the_held_out_fold():
 def test_control_steps_cover_the_evaluator_window():
     from ghost_jax.conditioning.text2motion.evaluator_adapter import control_steps
 
-    # 60 frames at 30 fps span 59/30 s; at 50 Hz that is 98.33 -> 99 steps, + 2 of slack.
-    assert control_steps(60, 30.0, 50.0) == 101
-    assert control_steps(10, 10.0, 10.0) == 11
+    # 60 frames at 30 fps span 59/30 s; at 50 Hz that is 98.33 step intervals -> 99 + 1 steps
+    # (one window of 100); equal rates: the same count.
+    assert control_steps(60, 30.0, 50.0) == 100
+    assert control_steps(10, 10.0, 10.0) == 10
 
 
 def test_adapter_generates_fresh_clips_long_enough(t2m_run):

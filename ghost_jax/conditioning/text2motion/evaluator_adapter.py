@@ -23,9 +23,9 @@ from ghost_jax.robots.spec import RobotSpec
 
 
 def control_steps(num_frames: int, fps: float, run_fps: float) -> int:
-    """Control steps at ``run_fps`` that span ``num_frames`` frames at ``fps`` (one extra so
-    that resampling never reads past the clip's end)."""
-    return math.ceil((num_frames - 1) / fps * run_fps) + 2
+    """Control steps at ``run_fps`` whose span (steps − 1) / run_fps covers the span
+    (num_frames − 1) / fps of ``num_frames`` frames at ``fps``."""
+    return math.ceil((num_frames - 1) / fps * run_fps - 1e-9) + 1
 
 
 def load_generator(
