@@ -91,6 +91,9 @@ def parse(argv: list[str]):
         if len(argv) < 2 or argv[1] not in main.BENCHMARKS:
             raise SystemExit(f"no benchmark '{' '.join(argv[:2])}'")
         return importlib.import_module(main.BENCHMARKS[argv[1]][0]).parse_args(argv[2:])
+    if argv[0] == "eval" and argv[1:2] and argv[1] in main.EVAL_MEMBERS:
+        cls, _ = main.EVAL_MEMBERS[argv[1]]
+        return tyro.cli(cls, args=argv[2:], prog=f"ghost-jax eval {argv[1]}")
     if argv[0] == "eval" and export.wants_mujoco(argv[1:]):
         return tyro.cli(export.SimEval, args=argv[1:], prog="ghost-jax eval")
     if argv[0] not in main.SUBCOMMANDS:
