@@ -1,7 +1,9 @@
-"""Human motion files for tests: a DeepMimic humanoid3d character and clips written on the spot.
+"""Human motion files for tests: a character in DeepMimic's humanoid3d layout and clips written
+on the spot.
 
-The skeleton is DeepMimic's humanoid3d (joint offsets as published, metres, y up), so tests that
-need the real character's layout run without ``../shared``.
+The joints, types, parents and frame layout are humanoid3d's (y up, metres), so the readers run
+on a fresh clone without ``../shared``; the offsets are round numbers of a human's proportions
+chosen here, not the published character's.
 """
 
 from __future__ import annotations
@@ -11,29 +13,29 @@ from pathlib import Path
 
 import numpy as np
 
-# (name, type, parent, attach xyz) of humanoid3d, in ID order.
+# (name, type, parent, attach xyz) in humanoid3d's ID order; offsets chosen here.
 HUMANOID3D = (
     ("root", "none", -1, (0.0, 0.0, 0.0)),
-    ("chest", "spherical", 0, (0.0, 0.236151, 0.0)),
-    ("neck", "spherical", 1, (0.0, 0.223894, 0.0)),
-    ("right_hip", "spherical", 0, (0.0, 0.0, 0.084887)),
-    ("right_knee", "revolute", 3, (0.0, -0.421546, 0.0)),
-    ("right_ankle", "spherical", 4, (0.0, -0.40987, 0.0)),
-    ("right_shoulder", "spherical", 1, (-0.02405, 0.2435, 0.18311)),
-    ("right_elbow", "revolute", 6, (0.0, -0.274788, 0.0)),
-    ("right_wrist", "fixed", 7, (0.0, -0.258947, 0.0)),
-    ("left_hip", "spherical", 0, (0.0, 0.0, -0.084887)),
-    ("left_knee", "revolute", 9, (0.0, -0.421546, 0.0)),
-    ("left_ankle", "spherical", 10, (0.0, -0.40987, 0.0)),
-    ("left_shoulder", "spherical", 1, (-0.02405, 0.2435, -0.18311)),
-    ("left_elbow", "revolute", 12, (0.0, -0.274788, 0.0)),
-    ("left_wrist", "fixed", 13, (0.0, -0.258947, 0.0)),
+    ("chest", "spherical", 0, (0.0, 0.24, 0.0)),
+    ("neck", "spherical", 1, (0.0, 0.22, 0.0)),
+    ("right_hip", "spherical", 0, (0.0, 0.0, 0.09)),
+    ("right_knee", "revolute", 3, (0.0, -0.42, 0.0)),
+    ("right_ankle", "spherical", 4, (0.0, -0.41, 0.0)),
+    ("right_shoulder", "spherical", 1, (-0.02, 0.24, 0.18)),
+    ("right_elbow", "revolute", 6, (0.0, -0.27, 0.0)),
+    ("right_wrist", "fixed", 7, (0.0, -0.26, 0.0)),
+    ("left_hip", "spherical", 0, (0.0, 0.0, -0.09)),
+    ("left_knee", "revolute", 9, (0.0, -0.42, 0.0)),
+    ("left_ankle", "spherical", 10, (0.0, -0.41, 0.0)),
+    ("left_shoulder", "spherical", 1, (-0.02, 0.24, -0.18)),
+    ("left_elbow", "revolute", 12, (0.0, -0.27, 0.0)),
+    ("left_wrist", "fixed", 13, (0.0, -0.26, 0.0)),
 )  # fmt: skip
 FRAME_WIDTH = 44  # duration, root pos 3, root quat 4, 8 spherical x 4, 4 revolute x 1
 
 
 def write_character(path: Path) -> Path:
-    """Write the humanoid3d character file (the fields the reader uses, plus limits)."""
+    """Write a character file in humanoid3d's layout (the fields the reader uses)."""
     joints = [{"ID": i, "Name": n, "Type": t, "Parent": p, "AttachX": a[0], "AttachY": a[1],
                "AttachZ": a[2], "AttachThetaX": 0.0, "AttachThetaY": 0.0, "AttachThetaZ": 0.0}
               for i, (n, t, p, a) in enumerate(HUMANOID3D)]

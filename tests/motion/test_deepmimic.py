@@ -42,13 +42,13 @@ def test_fk_of_a_known_pose(folder):
     motion = load_deepmimic(write_clip(folder / "k.txt", frames))
     pos, _ = motion.global_pose()
     hip, knee, ankle = (NAMES.index(n) for n in ("right_hip", "right_knee", "right_ankle"))
-    np.testing.assert_allclose(pos[0, hip], [1.0, 0.9, 0.084887], atol=1e-12)
-    np.testing.assert_allclose(pos[0, knee], [1.0, 0.9 - 0.421546, 0.084887], atol=1e-12)
-    np.testing.assert_allclose(pos[0, ankle], [1.0 - 0.40987, 0.9 - 0.421546, 0.084887],
+    np.testing.assert_allclose(pos[0, hip], [1.0, 0.9, 0.09], atol=1e-12)
+    np.testing.assert_allclose(pos[0, knee], [1.0, 0.9 - 0.42, 0.09], atol=1e-12)
+    np.testing.assert_allclose(pos[0, ankle], [1.0 - 0.41, 0.9 - 0.42, 0.09],
                                atol=1e-12)
     # Ry(90): z -> x, so the right hip (+z) lies along +x and the leg still hangs straight down
-    np.testing.assert_allclose(pos[1, hip], [1.0 + 0.084887, 0.9, 0.0], atol=1e-12)
-    np.testing.assert_allclose(pos[1, ankle], [1.0 + 0.084887, 0.9 - 0.831416, 0.0], atol=1e-12)
+    np.testing.assert_allclose(pos[1, hip], [1.0 + 0.09, 0.9, 0.0], atol=1e-12)
+    np.testing.assert_allclose(pos[1, ankle], [1.0 + 0.09, 0.9 - 0.83, 0.0], atol=1e-12)
     assert motion.fps == pytest.approx(30.0)
     assert motion.name == "k"
 
@@ -115,7 +115,8 @@ def test_missing_or_bad_character(tmp_path):
 def test_real_clips(shared_data_dir):
     folder = shared_data_dir / "deepmimic"
     skeleton, _ = load_character(folder / "humanoid3d_character.txt")
-    np.testing.assert_allclose(skeleton.offsets, [j[3] for j in HUMANOID3D])
+    # the test character has humanoid3d's joints in its order (its offsets are its own)
+    assert list(skeleton.names) == NAMES
     clips = sorted(p for p in folder.glob("humanoid3d_*.txt") if "character" not in p.name)
     assert len(clips) == 20
     for path in clips:
