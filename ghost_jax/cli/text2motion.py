@@ -60,16 +60,12 @@ class TrainText2Motion:
     split_seed: int = 0
 
 
-@dataclasses.dataclass(frozen=True)
-class Generate:
-    """Generate a kinematic motion clip (npz, optional video) from text with a text2motion run."""
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class PromptArgs:
+    """What ``generate`` and ``run`` share: the prompts and how they are sampled."""
 
-    run: Path
-    """text2motion run directory."""
     text: str
     """What the robot does, e.g. 'wave the right hand'."""
-    out: Path
-    """Clip file to write (canonical npz: loads like any motion file)."""
     then: str | None = None
     """A second prompt, switched to at --at seconds."""
     at: float | None = None
@@ -81,12 +77,22 @@ class Generate:
     sample_steps: int | None = None
     """DDIM steps (default: the run's)."""
     seed: int = 0
-    video: Path | None = None
-    """Also render a kinematic preview (mp4, or .gif)."""
     fast_render: bool = False
     """No shadows or reflections (much faster with software OpenGL)."""
     width: int = 640
     height: int = 480
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class Generate(PromptArgs):
+    """Generate a kinematic motion clip (npz, optional video) from text with a text2motion run."""
+
+    run: Path
+    """text2motion run directory."""
+    out: Path
+    """Clip file to write (canonical npz: loads like any motion file)."""
+    video: Path | None = None
+    """Also render a kinematic preview (mp4, or .gif)."""
     json: bool = False
     """Print the summary as JSON."""
 
@@ -239,31 +245,20 @@ def run_generate(cmd: Generate, embedder: Any = None) -> int:
     return 0
 
 
-@dataclasses.dataclass(frozen=True)
-class RunText:
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class RunText(PromptArgs):
     """Drive a student in CPU MuJoCo from motion latents generated from text."""
 
-    text: str
-    """What the robot does, e.g. 'wave the right hand'."""
     student: Path
     """student.npz, or a student run directory (exported on the fly)."""
     generator: Path
     """text2motion run directory whose latent run the student was distilled with."""
-    then: str | None = None
-    at: float | None = None
-    seconds: float = 4.0
-    guidance: float = 2.5
-    sample_steps: int | None = None
-    seed: int = 0
     out: Path | None = None
     """Also save the generated kinematic clip (the student's reference) as npz."""
     video: Path | None = None
     """mp4 (or .gif) of the student with the generated motion as a translucent ghost."""
     fps: float | None = None
-    fast_render: bool = False
     ghost_offset: tuple[float, float, float] = (0.0, 1.0, 0.0)
-    width: int = 640
-    height: int = 480
 
 
 def student_on_generated(pf: Any, generated: Any) -> Any:

@@ -177,6 +177,20 @@ def sgd_step(
     """
     grad_fn = jax.value_and_grad(ppo_loss, has_aux=True)
     (_, metrics), grads = grad_fn(train_state.params, minibatch, network, hyper, cfg)
+    return apply_gradients(train_state, grads, metrics, hyper, optimizer, cfg)
+
+
+def apply_gradients(
+    train_state: PPOTrainState,
+    grads: Any,
+    metrics: dict[str, Any],
+    hyper: PPOHyper,
+    optimizer: optax.GradientTransformation,
+    cfg: PPOLossConfig = PPOLossConfig(),
+) -> tuple[PPOTrainState, dict[str, Any]]:
+    """The update half of ``sgd_step`` for the gradients of any PPO-style loss whose metrics
+    hold its ``kl``: the adaptive-KL rate (with ``cfg.adaptive_kl``), then the optimizer step;
+    ``metrics`` gain ``learning_rate`` and ``grad_norm``."""
     opt_state = train_state.opt_state
     lr = get_learning_rate(opt_state)
     if cfg.adaptive_kl:

@@ -23,10 +23,8 @@ from ghost_jax.rl.ppo_loss import (
     PPOHyper,
     PPOLossConfig,
     PPOTrainState,
-    adaptive_kl_lr,
-    get_learning_rate,
+    apply_gradients,
     ppo_loss,
-    set_learning_rate,
 )
 from ghost_jax.rl.types import PPOBatch
 from ghost_jax.skills.policy import policy_diversity_loss
@@ -51,16 +49,8 @@ def skill_sgd_step(
     optimizer: optax.GradientTransformation, network: ActorCritic, key: jax.Array,
     latent_size: int, diversity_coef: float = 0.01, cfg: PPOLossConfig = PPOLossConfig(),
 ) -> tuple[PPOTrainState, dict[str, Any]]:
-    """``rl.ppo_loss.sgd_step`` with ``skill_ppo_loss``; same adaptive-KL rule."""
+    """``rl.ppo_loss.sgd_step`` with ``skill_ppo_loss``: its gradients, then ``apply_gradients``."""
     grad_fn = jax.value_and_grad(skill_ppo_loss, has_aux=True)
     (_, metrics), grads = grad_fn(train_state.params, minibatch, network, hyper, key,
                                   latent_size, diversity_coef, 1.0, cfg)
-    opt_state = train_state.opt_state
-    lr = get_learning_rate(opt_state)
-    if cfg.adaptive_kl:
-        lr = adaptive_kl_lr(lr, metrics["kl"], hyper.desired_kl, hyper.lr_min, hyper.lr_max)
-        opt_state = set_learning_rate(opt_state, lr)
-    updates, opt_state = optimizer.update(grads, opt_state, train_state.params)
-    params = optax.apply_updates(train_state.params, updates)
-    metrics = {**metrics, "learning_rate": lr, "grad_norm": optax.global_norm(grads)}
-    return PPOTrainState(params, opt_state, train_state.step + 1), metrics
+    return apply_gradients(train_state, grads, metrics, hyper, optimizer, cfg)
