@@ -64,7 +64,7 @@ fi
 python3 -m ghost_jax.cli.main export "$RUN" "$OUT/policy.npz" 2>&1 | grep -v "Failed to import" | tail -2
 rm -f "$RUN/mujoco_eval.json"
 if [ "${SIM2SIM:-1}" != 0 ]; then
-  python3 -m ghost_jax.cli.main eval "$OUT/policy.npz" --sim mujoco --motions "${MOTIONS[@]}" --json \
+  python3 -m ghost_jax.cli.main eval "$OUT/policy.npz" --sim mujoco --motions "${MOTIONS[@]}" --json --workers 0 \
     --out "$RUN/sim2sim" > "$RUN/mujoco_eval.json" 2>"$RUN/mujoco_eval.err"; tail -3 "$RUN/mujoco_eval.err"
   cp "$RUN/sim2sim/sim2sim.png" "$OUT/" 2>/dev/null
 fi

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import sys
 import tempfile
 from pathlib import Path
@@ -77,6 +78,8 @@ class SimEval:
     action_latency: int = 0
     """Control steps of action delay."""
     seed: int = 0
+    workers: int = 1
+    """Processes that play clips side by side (same result; 0: one per CPU core)."""
 
 
 def is_student_run(run_dir: Path) -> bool:
@@ -188,7 +191,8 @@ def run_sim_eval(cmd: SimEval) -> int:
         seed=cmd.seed)
     clips = load_clips(load_robot(pf.robot), _motions(pf, cmd.motions),
                        _motion_fps(pf, cmd.motion_fps))
-    result = mujoco_sim.evaluate_mujoco(pf, clips, perturb)
+    workers = cmd.workers if cmd.workers > 0 else (os.cpu_count() or 1)
+    result = mujoco_sim.evaluate_mujoco(pf, clips, perturb, workers=workers)
     src = Path(cmd.policy_or_run)
     mjx = _mjx_overall(src, pf, result)
     if mjx is not None:

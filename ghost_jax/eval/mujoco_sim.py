@@ -311,12 +311,45 @@ def motion_library(clips: Sequence[MotionClip] | MotionLibrary, robot: str) -> M
     return build_library(list(clips), load_robot(robot), DEFAULT_FPS)
 
 
+_WORKER_RUNNER: MujocoRunner | None = None  # one per pool process, built by _init_worker
+
+
+def _init_worker(pf: PolicyFile, lib: MotionLibrary, perturb: Perturbation) -> None:
+    global _WORKER_RUNNER
+    _WORKER_RUNNER = MujocoRunner(pf, lib, perturb)
+
+
+def _rollout_in_worker(clip: int, max_steps: int | None) -> dict[str, Any]:
+    assert _WORKER_RUNNER is not None, "pool process without a runner"
+    return _WORKER_RUNNER.rollout(clip, max_steps)
+
+
+def _rollouts(pf: PolicyFile, lib: MotionLibrary, perturb: Perturbation,
+              max_steps: int | None, workers: int) -> list[dict[str, Any]]:
+    """One rollout per clip, in library order; ``workers`` > 1 plays clips in that many
+    processes (spawned: JAX is not fork-safe), each with its own runner. Every clip's noise is
+    seeded by its name, so the result does not depend on ``workers``."""
+    workers = min(workers, lib.num_clips)
+    if workers <= 1:
+        runner = MujocoRunner(pf, lib, perturb)
+        return [runner.rollout(c, max_steps) for c in range(lib.num_clips)]
+    import concurrent.futures
+    import multiprocessing
+
+    with concurrent.futures.ProcessPoolExecutor(
+            workers, mp_context=multiprocessing.get_context("spawn"),
+            initializer=_init_worker, initargs=(pf, lib, perturb)) as pool:
+        return list(pool.map(_rollout_in_worker, range(lib.num_clips),
+                             [max_steps] * lib.num_clips))
+
+
 def evaluate_mujoco(policy_file: PolicyFile | str | os.PathLike,
                     clips: Sequence[MotionClip] | MotionLibrary,
                     perturb: Perturbation = Perturbation(),
-                    max_steps: int | None = None) -> dict:
+                    max_steps: int | None = None, workers: int = 1) -> dict:
     """Every clip once from its first frame in CPU MuJoCo; ``mjx_eval.summarize``'s format.
 
+    ``workers`` > 1 plays the clips in that many processes (same result, clip seeds by name).
     Returns ``{"overall": {...}, "clips": {name: {...}}}`` exactly as the MJX evaluation, plus
     ``sim``, ``kind`` (``teacher`` or ``student``), ``perturb`` (all settings), ``perturbed``
     (the non-default ones), ``policy``, ``control_dt`` and ``series`` (name -> ``mpkpe`` per
@@ -324,8 +357,7 @@ def evaluate_mujoco(policy_file: PolicyFile | str | os.PathLike,
     """
     pf = policy_file if isinstance(policy_file, PolicyFile) else read_policy(policy_file)
     lib = motion_library(clips, pf.robot)
-    runner = MujocoRunner(pf, lib, perturb)
-    rollouts = [runner.rollout(c, max_steps) for c in range(lib.num_clips)]
+    rollouts = _rollouts(pf, lib, perturb, max_steps, workers)
     num_steps = max(len(r["done"]) for r in rollouts)
     records = {}
     for k in (*STEP_METRICS, "termination", "truncation", "done"):

@@ -285,3 +285,16 @@ def test_perturbed_clip_does_not_depend_on_the_clips_before_it():
     both = evaluate_mujoco(pf, load_clips(spec, ("stand", "squat")), perturb, max_steps=15)
     alone = evaluate_mujoco(pf, load_clips(spec, ("squat",)), perturb, max_steps=15)
     assert both["series"]["squat"] == alone["series"]["squat"]
+
+
+def test_clips_played_in_worker_processes_give_the_same_result():
+    """``workers=2`` plays each clip in its own spawned process: the same metrics and per-step
+    curves as one process (each clip's noise is seeded by its name)."""
+    spec = load_robot("g1")
+    pf = _policy(TrackingConfig())
+    perturb = Perturbation(push_interval=0.1, obs_noise=1.0)
+    lib = load_clips(spec, ("stand", "squat"))
+    one = evaluate_mujoco(pf, lib, perturb, max_steps=10)
+    two = evaluate_mujoco(pf, lib, perturb, max_steps=10, workers=2)
+    assert two["series"] == one["series"]
+    assert two["overall"] == one["overall"] and two["clips"] == one["clips"]
