@@ -64,13 +64,15 @@ for name in "${STUDENTS[@]}"; do
     --checkpoint-every 10 --noise-sweep ${STUDENT_FLAGS:-} ${!own:-} "${resume[@]}" | tail -12
 done
 # Sim-to-sim: the students of this call (and the teacher, once per run) exported and played in
-# CPU MuJoCo on the clips (one process per clip, side by side).
+# CPU MuJoCo on the clips (one process per clip, side by side; MUJOCO_SECONDS at most each, so
+# that the record below is still written inside the call's limit).
 played=("${STUDENTS[@]/#/student_}")
 [ -f runs/teacher_mujoco.json ] || played=(teacher "${played[@]}")
 for who in "${played[@]}"; do
   src="runs/$who"; [ "$who" = teacher ] && src="$TEACHER"
   gj export "$src" "runs/$who.npz" | tail -1
-  python3 -m ghost_jax.cli.main eval "runs/$who.npz" --sim mujoco --motions "${CLIPS[@]}" --json --workers 0 \
+  timeout "${MUJOCO_SECONDS:-300}" python3 -m ghost_jax.cli.main eval "runs/$who.npz" \
+    --sim mujoco --motions "${CLIPS[@]}" --json --workers 0 \
     > "runs/${who}_mujoco.json" 2> "runs/${who}_mujoco.err" || tail -2 "runs/${who}_mujoco.err"
 done
 # The runs come back as one file (newest checkpoint of each student), to continue from.
