@@ -75,8 +75,9 @@ for who in "${played[@]}"; do
     --sim mujoco --motions "${CLIPS[@]}" --json --workers 0 \
     > "runs/${who}_mujoco.json" 2> "runs/${who}_mujoco.err" || tail -2 "runs/${who}_mujoco.err"
 done
-# The runs come back as one file (newest checkpoint of each student), to continue from.
-keep=(runs/latent runs/*_mujoco.json runs/teacher_clips_eval.json runs/teacher_clips.txt)
+# The runs come back as one file (newest checkpoint of each student, to continue from, and the
+# exported policy files, to play or evaluate elsewhere).
+keep=(runs/latent runs/*_mujoco.json runs/*.npz runs/teacher_clips_eval.json runs/teacher_clips.txt)
 for run in runs/student_*/; do
   run="${run%/}" latest=$(ls -d "$run"/checkpoints/[0-9]* 2>/dev/null | sort -V | tail -1)
   keep+=("$run"/*.json "$run"/metrics.csv ${latest:+"$latest"})
