@@ -23,8 +23,11 @@ class Export:
     """Export a teacher or student run's newest checkpoint as one self-describing .npz."""
 
     run_dir: Annotated[Path, tyro.conf.Positional]
+    """A teacher or student run, or (with --half) a policy file to convert."""
     out: Annotated[Path | None, tyro.conf.Positional] = None
     """Output file (default: RUN_DIR/policy.npz, or RUN_DIR/student.npz for a student run)."""
+    half: bool = False
+    """Store the network weights as float16 (about half the size; they compute in float32)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -128,8 +131,18 @@ def _motion_fps(pf, fps: float | None) -> float | None:
 
 def run_export(cmd: Export) -> int:
     from ghost_jax.export import StudentFile
+    from ghost_jax.export.half import half_policy_file
 
-    pf = export_run(cmd.run_dir, cmd.out)
+    if cmd.run_dir.is_file():  # a policy file: only a precision change makes sense
+        if not cmd.half or cmd.out is None:
+            print(f"{cmd.run_dir}: already a policy file; convert it with --half and an OUT "
+                  "file", file=sys.stderr)
+            return 2
+        pf = half_policy_file(cmd.run_dir, cmd.out)
+    else:
+        pf = export_run(cmd.run_dir, cmd.out)
+        if cmd.half:
+            pf = half_policy_file(pf.path, pf.path)
     if isinstance(pf, StudentFile):  # width x depth describe the denoiser only
         size = (f" ({pf.arch.width}x{pf.arch.depth}, {pf.arch.ddim_steps}-step DDIM)"
                 if pf.arch.kind == "diffusion" else "")
@@ -137,8 +150,9 @@ def run_export(cmd: Export) -> int:
                 f"proprio {pf.proprio_size}")
     else:
         what = f"{pf.network['kind']} actor, obs {pf.obs_size}"
+    precision = ", float16 weights" if cmd.half else ""
     print(f"wrote {pf.path}: {what}, {pf.action_size} joints, iteration "
-          f"{pf.source.get('iteration')}")
+          f"{pf.source.get('iteration')}{precision}")
     return 0
 
 

@@ -143,6 +143,49 @@ def test_round_trip(tmp_path, g1_policy):
     assert meta["format"] == "ghost_jax.policy" and meta["source"]["note"] == "test"
 
 
+def _half(tree):
+    """Parameters rounded to float16 and back: what a half-precision file holds."""
+    return jax.tree.map(lambda x: jnp.asarray(x, jnp.float16).astype(jnp.float32), tree)
+
+
+def test_half_precision_file_keeps_numpy_jax_parity(tmp_path, g1_policy, capsys):
+    """``export --half``: weights stored as float16 (about half the file), normalisers and
+    robot arrays untouched, and the NumPy actor still equals the JAX actor on the rounded
+    weights; a policy file needs --half and an OUT to be converted."""
+    from ghost_jax.cli.main import main
+    from ghost_jax.export.half import half_policy_file
+
+    pf, network, params, norm = g1_policy
+    full = save_policy_file(pf, tmp_path / "full.npz")
+    half = half_policy_file(full, tmp_path / "half.npz")
+    with np.load(tmp_path / "half.npz", allow_pickle=False) as z:
+        assert json.loads(str(z["meta"][()]))["weights_dtype"] == "float16"
+        assert {z[k].dtype for k in z.files if k.startswith("params/")} == {np.dtype("float16")}
+        assert z["obs/std"].dtype == np.float32 and z["robot/kp"].dtype == np.float64
+    np.testing.assert_array_equal(half.obs_mean, pf.obs_mean)
+    weights = sum(v.nbytes for v in pf.params.values())
+    assert (tmp_path / "half.npz").stat().st_size < full.stat().st_size - 0.45 * weights
+    obs = np.random.default_rng(0).normal(size=(16, pf.obs_size)).astype(np.float32)
+    want, _ = network.actor_apply(_half(params), running_statistics.normalize(obs, norm))
+    np.testing.assert_allclose(half.policy()(obs), np.asarray(want), atol=1e-5, rtol=1e-5)
+    assert main(["export", str(full), str(tmp_path / "again.npz")]) == 2
+    assert "--half" in capsys.readouterr().err
+    assert main(["export", str(full), str(tmp_path / "again.npz"), "--half"]) == 0
+    assert "float16 weights" in capsys.readouterr().out
+
+
+def test_half_precision_refuses_weights_beyond_float16(tmp_path, g1_policy):
+    from ghost_jax.export.half import half_policy_file
+
+    pf = g1_policy[0]
+    key = next(iter(pf.params))
+    big = dataclasses.replace(pf, params={**pf.params, key: pf.params[key] * 0 + 1e6})
+    path = save_policy_file(big, tmp_path / "big.npz")
+    with pytest.raises(PolicyFileError, match="float16's range"):
+        half_policy_file(path, tmp_path / "half.npz")
+    assert not (tmp_path / "half.npz").exists()
+
+
 def test_loading_needs_no_jax(tmp_path, g1_policy):
     path = save_policy_file(g1_policy[0], tmp_path / "p.npz")
     code = (
