@@ -128,7 +128,7 @@ def run(cmd: Inspect | Convert | Builtin | Sheet | Retarget | Split) -> int:
         from ghost_jax.motion.formats import load_motion, save_canonical
         from ghost_jax.motion.kinematics import resample
 
-        clip = resample(load_motion(cmd.src, spec, fps=cmd.src_fps), cmd.fps)
+        clip = resample(load_motion(cmd.src, spec, default_fps=cmd.src_fps), cmd.fps)
         path = save_canonical(clip, cmd.dst, spec)
         print(f"wrote {path}: {clip.num_frames} frames at {clip.fps:g} fps")
         return 0
@@ -149,7 +149,7 @@ def _inspect(cmd: Inspect, spec) -> int:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         for path in cmd.paths:
-            records.append(clip_record(load_motion(path, spec, fps=cmd.fps), spec))
+            records.append(clip_record(load_motion(path, spec, default_fps=cmd.fps), spec))
     for w in caught:
         print(f"warning: {w.message}", file=sys.stderr)
     if cmd.json:

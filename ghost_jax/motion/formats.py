@@ -166,7 +166,8 @@ def read_csv_table(path: str | Path) -> np.ndarray:
     return _parse_csv_lines(lines, source)
 
 
-def load_csv(path: str | Path, spec: SpecLike, fps: float | None = None) -> MotionClip:
+def load_csv(path: str | Path, spec: SpecLike, fps: float | None = None,
+             default_fps: float | None = None) -> MotionClip:
     """G1 joint-space CSV (``.csv`` / ``.csv.gz``): no header, 36 columns per line.
 
     Columns: root position xyz (m), root quaternion x, y, z, w, then the 29 G1 joint angles (rad)
@@ -175,7 +176,7 @@ def load_csv(path: str | Path, spec: SpecLike, fps: float | None = None) -> Moti
     path = Path(path)
     source = str(path)
     sidecar_fps, text = read_sidecar(path)
-    fps = resolve_fps(sidecar_fps, fps, source)
+    fps = resolve_fps(sidecar_fps, fps, source, default_fps=default_fps)
     table = read_csv_table(path)
 
     def line(i: int) -> str:
@@ -199,7 +200,8 @@ def load_csv(path: str | Path, spec: SpecLike, fps: float | None = None) -> Moti
 # ------------------------------------------------------------------------------------- pickle
 
 
-def load_pickle(path: str | Path, spec: SpecLike, fps: float | None = None) -> MotionClip:
+def load_pickle(path: str | Path, spec: SpecLike, fps: float | None = None,
+             default_fps: float | None = None) -> MotionClip:
     """GMT/ASAP (23 DoF) or g1_moves (29 DoF) pickle, through the restricted unpickler.
 
     Layout: dict ``{fps, root_pos (N, 3), root_rot (N, 4) xyzw, dof_pos (N, 23 | 29), ...}``,
@@ -223,7 +225,7 @@ def load_pickle(path: str | Path, spec: SpecLike, fps: float | None = None) -> M
         raise MotionFormatError(
             f"{source}: missing keys {missing} (has {sorted(map(str, obj))[:12]})"
         )
-    fps = resolve_fps(obj.get("fps"), fps, source)
+    fps = resolve_fps(obj.get("fps"), fps, source, default_fps=default_fps)
     dof = real_array(obj["dof_pos"], "dof_pos", source)
     wrists = {spec_names(spec)[i] for i in np.asarray(spec.wrist_joint_idx).tolist()}
     no_wrist = [n for n in G1_JOINT_NAMES if n not in wrists]
@@ -258,13 +260,15 @@ SUFFIXES = (".csv", ".csv.gz", ".npz", ".pkl", ".pickle")
 
 
 def load_motion(
-    path: str | Path, spec: SpecLike | None = None, fps: float | None = None
+    path: str | Path, spec: SpecLike | None = None, fps: float | None = None,
+    default_fps: float | None = None,
 ) -> MotionClip:
     """Load one motion file, choosing the loader by suffix (and, for ``.npz``, content).
 
     ``.csv`` / ``.csv.gz`` -> :func:`load_csv`; ``.pkl`` / ``.pickle`` -> :func:`load_pickle`;
     ``.npz`` with a ``format`` key -> :func:`load_canonical`, else :func:`load_beyondmimic_npz`.
-    ``spec`` defaults to ``load_robot("g1")``; ``fps`` overrides the file's frame rate.
+    ``spec`` defaults to ``load_robot("g1")``; ``fps`` overrides the file's frame rate,
+    ``default_fps`` is the rate of a file that carries none (sidecars count as carrying one).
     """
     path = Path(path)
     if not path.exists():
@@ -282,9 +286,9 @@ def load_motion(
 
         spec = load_robot("g1")
     if lower.endswith((".csv", ".csv.gz")):
-        return load_csv(path, spec, fps)
-    if lower.endswith((".pkl", ".pickle")):
-        return load_pickle(path, spec, fps)
-    if is_canonical(path):
-        return load_canonical(path, spec, fps)
-    return load_beyondmimic_npz(path, spec, fps)
+        loader = load_csv
+    elif lower.endswith((".pkl", ".pickle")):
+        loader = load_pickle
+    else:
+        loader = load_canonical if is_canonical(path) else load_beyondmimic_npz
+    return loader(path, spec, fps, default_fps=default_fps)

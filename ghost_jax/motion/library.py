@@ -266,5 +266,5 @@ def load_clips(spec: RobotSpec, motions: Sequence[str] = (), fps: float | None =
     if not motions:
         return builtin_clips(spec)
     return [make_builtin_clip(spec, m) if m in BUILTIN_CLIPS and not os.path.exists(m)
-            else load_motion(Path(m), spec, fps=fps) for m in motions]
+            else load_motion(Path(m), spec, default_fps=fps) for m in motions]
 

@@ -77,7 +77,8 @@ def _check_time(data: _Npz, label: FrameLabel = frame_label) -> None:
             check_timestamps(data.get(key), data.source, label=label)
 
 
-def load_beyondmimic_npz(path: str | Path, spec: SpecLike, fps: float | None = None) -> MotionClip:
+def load_beyondmimic_npz(path: str | Path, spec: SpecLike, fps: float | None = None,
+                         default_fps: float | None = None) -> MotionClip:
     """BeyondMimic-style npz: ``joint_pos`` (T, 29), ``body_pos_w`` (T, B, 3),
     ``body_quat_w`` (T, B, 4) wxyz, ``fps``; optional ``time``/``t`` (T,), ``joint_names`` (29,),
     ``body_names`` (B,). The root is body 0 (or ``spec.root_body`` when body names are stored);
@@ -106,7 +107,7 @@ def load_beyondmimic_npz(path: str | Path, spec: SpecLike, fps: float | None = N
             if root_name not in names:
                 raise MotionFormatError(f"{source}: body_names lack the root body '{root_name}'")
             root = names.index(root_name)
-        fps = resolve_fps(data.get("fps"), fps, source)
+        fps = resolve_fps(data.get("fps"), fps, source, default_fps=default_fps)
         _check_time(data)
         names = data.get("joint_names")
         names = G1_JOINT_NAMES if names is None else [str(n) for n in names.reshape(-1)]
@@ -123,7 +124,8 @@ def load_beyondmimic_npz(path: str | Path, spec: SpecLike, fps: float | None = N
         )
 
 
-def load_canonical(path: str | Path, spec: SpecLike, fps: float | None = None) -> MotionClip:
+def load_canonical(path: str | Path, spec: SpecLike, fps: float | None = None,
+                   default_fps: float | None = None) -> MotionClip:
     """The project's npz (``format`` = :data:`CANONICAL_FORMAT`), as :func:`save_canonical`
     writes it. Joints are matched by ``joint_names``: a permutation is reordered, a missing or
     unknown joint is an error."""
@@ -143,7 +145,7 @@ def load_canonical(path: str | Path, spec: SpecLike, fps: float | None = None) -
         return checked_clip(
             name=data.string("name", motion_stem(path)),
             source=source,
-            fps=resolve_fps(data.require("fps"), fps, source),
+            fps=resolve_fps(data.require("fps"), fps, source, default_fps=default_fps),
             root_pos=data.require("root_pos"),
             root_quat=data.require("root_quat"),
             joint_pos=to_robot_order(data.require("joint_pos"), names.reshape(-1), spec, source),

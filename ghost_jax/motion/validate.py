@@ -58,8 +58,12 @@ def check_fps(fps: Any, source: str) -> float:
     return value
 
 
-def resolve_fps(file_fps: Any, fps: float | None, source: str, hint: str = NO_FPS_HINT) -> float:
-    """Explicit ``fps`` wins (warning if the file disagrees), else the file's, else an error."""
+def resolve_fps(file_fps: Any, fps: float | None, source: str, hint: str = NO_FPS_HINT,
+                default_fps: float | None = None) -> float:
+    """Explicit ``fps`` wins (warning if the file disagrees), else the file's, else
+    ``default_fps`` (the rate of files that carry none), else an error."""
+    if fps is None and file_fps is None and default_fps is not None:
+        return check_fps(default_fps, source)
     if fps is not None:
         fps = check_fps(fps, source)
         file_value = None if file_fps is None else check_fps(file_fps, source)

@@ -286,6 +286,21 @@ def test_beyondmimic_npz(tmp_path):
     # an explicit rate wins over the file's (an fps array of shape (1,), as BeyondMimic writes)
     with pytest.warns(MotionWarning, match=r"using fps=60 instead of the file's 50"):
         assert load_motion(tmp_path / "bm.npz", SPEC, fps=60).fps == 60.0
+    # a default rate (the CLIs' --fps: "files that carry none") leaves the file's alone
+    assert load_motion(tmp_path / "bm.npz", SPEC, default_fps=60).fps == 50.0
+    assert load_motion(beyondmimic(tmp_path / "n.npz", fps=None), SPEC, default_fps=60).fps == 60
+
+
+def test_load_clips_fps_is_the_rate_of_files_that_carry_none(tmp_path, recwarn):
+    """``load_clips``' fps (every CLI's --fps and a run's recorded rate at playback) applies to
+    files without a rate only: a 50 fps file stays at 50, with no override warning."""
+    from ghost_jax.motion.library import load_clips
+
+    with_rate = beyondmimic(tmp_path / "bm.npz")
+    without = beyondmimic(tmp_path / "n.npz", fps=None)
+    clips = load_clips(SPEC, (str(with_rate), str(without)), 60.0)
+    assert [c.fps for c in clips] == [50.0, 60.0]
+    assert not [w for w in recwarn if issubclass(w.category, MotionWarning)]
 
 
 def test_beyondmimic_npz_errors(tmp_path):

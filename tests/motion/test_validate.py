@@ -80,6 +80,12 @@ def test_resolve_fps_order():
         assert resolve_fps(30, 60, "f") == 60.0
     with pytest.raises(MotionFormatError, match="f: no frame rate: pass --fps or add a sidecar"):
         resolve_fps(None, None, "f")
+    # a default is the rate of files that carry none: it never overrides the file's
+    assert resolve_fps(None, None, "f", default_fps=60) == 60.0
+    assert resolve_fps(50, None, "f", default_fps=60) == 50.0
+    assert resolve_fps(None, 25, "f", default_fps=60) == 25.0  # explicit beats the default
+    with pytest.raises(MotionFormatError, match="fps must be"):
+        resolve_fps(None, None, "f", default_fps=-1)
 
 
 def test_check_finite_names_first_frame_and_column():
