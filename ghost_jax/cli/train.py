@@ -26,6 +26,10 @@ class TrainTeacher:
     fps: float | None = None
     """Frame rate of motion files that carry none (G1 CSVs: 60 for g1_moves)."""
     network: Literal["mlp", "moe", "dmoe"] = "dmoe"
+    dmoe_groups: Literal["reference", "perform"] = "reference"
+    """ΔMoE condition groups over the actor observation (expert 1 sees proprioception only):
+    reference (+ reference joints, + reference anchor) or perform (RoboPerform: + content, the
+    reference pose; + style, the reference joint velocities)."""
     num_envs: int = 4096
     steps: int = 50_000_000
     """Total environment steps (rounded up to whole updates)."""
@@ -120,7 +124,8 @@ def run_config(cmd: TrainTeacher) -> RunConfig:
         num_minibatches=num_minibatches, iterations_per_update=cmd.iterations_per_update,
         network=NetworkConfig(kind="mlp" if cmd.network == "dmoe" else cmd.network,
                               actor_hidden=cmd.hidden, critic_hidden=cmd.hidden,
-                              init_log_std=math.log(cmd.init_std)),
+                              init_log_std=math.log(cmd.init_std),
+                              dmoe_layout=cmd.dmoe_groups),
         num_bins=cmd.num_bins, cat=cmd.cat,
     )
     from ghost_jax.envs.config import TrackingConfig
@@ -192,7 +197,7 @@ def _with_dmoe(cfg):
 
     env = loop.build_env(cfg)
     net = dataclasses.replace(cfg.teacher.network, kind="dmoe",
-                              condition_groups=dmoe_groups(env))
+                              condition_groups=dmoe_groups(env, cfg.teacher.network.dmoe_layout))
     return dataclasses.replace(cfg, teacher=dataclasses.replace(cfg.teacher, network=net))
 
 

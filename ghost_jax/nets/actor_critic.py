@@ -43,6 +43,9 @@ class NetworkConfig:
       gate_hidden: hidden widths of the MoE gate / ΔMoE fusion gate (linear when empty).
       condition_groups: ΔMoE's ordered groups of actor-observation indices.
       dmoe_fusion: ΔMoE weights, ``"gate"`` (1 + tanh(gate(obs))) or ``"constant"``.
+      dmoe_layout: the named layout the teacher fills empty ``condition_groups`` from
+        (``teacher.train.DMOE_LAYOUTS``): ``"reference"`` (reference joints, then anchor) or
+        ``"perform"`` (RoboPerform: proprioception, + content, + style).
       init_log_std: initial value of every entry of ``log_std`` (0 ⇒ std 1, as RoboGhost).
       actor_out_gain: gain of the actor output layer (small ⇒ near-zero initial mean).
       critic_out_gain: gain of the critic output layer.
@@ -58,6 +61,7 @@ class NetworkConfig:
     gate_hidden: tuple[int, ...] = ()
     condition_groups: tuple[ConditionGroup, ...] = ()
     dmoe_fusion: Literal["gate", "constant"] = "gate"
+    dmoe_layout: Literal["reference", "perform"] = "reference"
     init_log_std: float = 0.0
     actor_out_gain: float = 0.01
     critic_out_gain: float = 1.0
@@ -69,6 +73,9 @@ class NetworkConfig:
             raise ValueError(f"unknown activation {self.activation!r}")
         if self.kind == "moe" and self.num_experts < 1:
             raise ValueError("a MoE actor needs num_experts >= 1")
+        if self.dmoe_layout not in ("reference", "perform"):
+            raise ValueError(f"unknown ΔMoE layout {self.dmoe_layout!r}; expected 'reference' "
+                             "or 'perform'")
         if self.kind == "dmoe" and not self.condition_groups:
             raise ValueError("a ΔMoE actor needs at least one condition group")
         for field in ("actor_hidden", "critic_hidden", "gate_hidden"):

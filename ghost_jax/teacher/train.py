@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
+from typing import Literal
 
 import jax
 import jax.numpy as jnp
@@ -24,6 +25,7 @@ from flax import struct
 
 from ghost_jax import runs
 from ghost_jax.envs.config import TaskParams, TrackingParams
+from ghost_jax.envs.obs_spec import ObsSpec
 from ghost_jax.envs.state import EnvState
 from ghost_jax.envs.tracking import TrackingEnv
 from ghost_jax.nets.actor_critic import ActorCritic, NetworkConfig, act, make_actor_critic
@@ -53,7 +55,8 @@ class TeacherConfig:
       rollout_steps: control steps per env per iteration (RoboGhost: 24).
       num_epochs, num_minibatches: SGD passes over each rollout (RoboGhost: 5 × 4).
       iterations_per_update: PPO iterations per compiled call (between logs and checkpoints).
-      network: actor-critic; ``dmoe`` groups default to reference joints / reference anchor.
+      network: actor-critic; empty ``dmoe`` groups come from ``network.dmoe_layout``
+        (default: reference joints / reference anchor).
       loss: static PPO switches.
       num_bins: start bins per clip for causal adaptive sampling (1 disables it).
       normalize_obs: running mean/std normalisation of actor and critic observations.
@@ -117,19 +120,56 @@ class Teacher:
     env_params: Callable[..., TrackingParams]  # (env, sampler, hyper) -> what the env reads
 
 
-def dmoe_groups(env: TrackingEnv) -> tuple[ConditionGroup, ...]:
-    """ΔMoE condition groups over the actor observation: c1 reference joints, c2 reference
-    anchor (expert 1 sees proprioception only, expert 2 adds c1, expert 3 adds c2)."""
-    s = env.actor_spec.slices()
-    joints = tuple((s[n].start, s[n].stop) for n in ("ref_joint_pos", "ref_joint_vel"))
-    anchor = tuple((s[n].start, s[n].stop) for n in ("ref_anchor_pos", "ref_anchor_ori")
-                   if n in s)
-    return (ConditionGroup("reference_joints", joints), ConditionGroup("reference_anchor", anchor))
+DmoeLayout = Literal["reference", "perform"]
+
+# Named ΔMoE layouts: ordered (group name, actor-observation terms) pairs; the proprioceptive
+# terms are never in a group, so expert 1 always sees proprioception only and each later
+# expert adds one group. "reference": reference joints, then the reference anchor.
+# "perform" (RoboPerform's proprioception ⊂ + content ⊂ + style): content is *what* the
+# motion is (the reference pose: anchor position/orientation and joint positions of the
+# future frames), style is *how* it is performed (the reference joint velocities: tempo and
+# accents, whose minima are the kinematic beats that music aligns to). Which physical
+# signals the paper puts in c1..c3 is not published (method cards, section B).
+DMOE_LAYOUTS: dict[str, tuple[tuple[str, tuple[str, ...]], ...]] = {
+    "reference": (("reference_joints", ("ref_joint_pos", "ref_joint_vel")),
+                  ("reference_anchor", ("ref_anchor_pos", "ref_anchor_ori"))),
+    "perform": (("content", ("ref_anchor_pos", "ref_anchor_ori", "ref_joint_pos")),
+                ("style", ("ref_joint_vel",))),
+}
+
+
+def spec_groups(spec: ObsSpec, layout: DmoeLayout = "reference") -> tuple[ConditionGroup, ...]:
+    """ΔMoE condition groups of ``layout`` (``DMOE_LAYOUTS``) over the actor ObsSpec ``spec``.
+
+    Terms the spec lacks (``ref_anchor_pos`` without ``actor_anchor_pos``) are left out.
+
+    Raises:
+      ValueError: an unknown layout, or a group none of whose terms is in ``spec``.
+    """
+    if layout not in DMOE_LAYOUTS:
+        raise ValueError(f"unknown ΔMoE layout {layout!r}; known: {sorted(DMOE_LAYOUTS)}")
+    s = spec.slices()
+    groups = []
+    for name, terms in DMOE_LAYOUTS[layout]:
+        ranges = tuple((s[n].start, s[n].stop) for n in terms if n in s)
+        if not ranges:
+            raise ValueError(f"ΔMoE layout {layout!r}: group {name!r} has none of its terms "
+                             f"{list(terms)} in the actor observation {list(s)}")
+        groups.append(ConditionGroup(name, ranges))
+    return tuple(groups)
+
+
+def dmoe_groups(env: TrackingEnv, layout: DmoeLayout = "reference"
+                ) -> tuple[ConditionGroup, ...]:
+    """ΔMoE condition groups of ``layout`` over ``env``'s actor observation (``spec_groups``):
+    by default c1 reference joints, c2 reference anchor (expert 1 sees proprioception only,
+    expert 2 adds c1, expert 3 adds c2)."""
+    return spec_groups(env.actor_spec, layout)
 
 
 def resolve_network(cfg: NetworkConfig, env: TrackingEnv) -> NetworkConfig:
     if cfg.kind == "dmoe" and not cfg.condition_groups:
-        return dataclasses.replace(cfg, condition_groups=dmoe_groups(env))
+        return dataclasses.replace(cfg, condition_groups=dmoe_groups(env, cfg.dmoe_layout))
     return cfg
 
 
