@@ -125,6 +125,11 @@ class MujocoRunner:
         self.policy = pf.policy()
         self.student = pf.student() if isinstance(pf, StudentFile) else None
         self.latents = library_latents(pf, lib) if self.student is not None else None
+        # A styled student's per-frame style latents (library order) and strength: by default
+        # the motion latents it was distilled with and the exported α; ``cli.perform`` sets
+        # the audio adapter's latents of a song and the user's α.
+        self.style_latents = self.latents if self.styled else None
+        self.alpha: float | None = None
         self.q0 = np.asarray(pf.default_joint_pos, np.float64)
         self.scale = np.asarray(pf.action_scale, np.float64)
         self.joint_range = jnp.asarray(spec.joint_range, jnp.float32)
@@ -135,6 +140,11 @@ class MujocoRunner:
         self.push_every = (None if perturb.push_interval is None else
                            max(1, round(perturb.push_interval / pf.control_dt)))
         self.reset(0)
+
+    @property
+    def styled(self) -> bool:
+        """A content + style student (it acts on a style latent too)."""
+        return self.student is not None and self.pf.arch.style_dim > 0
 
     def _apply_model_perturbation(self) -> None:
         p, m = self.perturb, self.model
@@ -232,14 +242,19 @@ class MujocoRunner:
 
     def student_act(self) -> np.ndarray:
         """The student's action (J,): latent (1, L) of the reference frame now (as
-        ``dagger.student_inputs``), the newest H proprio frames (1, H·P), fresh x_T (1, J)."""
+        ``dagger.student_inputs``), the newest H proprio frames (1, H·P), fresh x_T (1, J);
+        a styled student also the style latent of that frame and ``alpha``."""
         lib, c = self.lib, self.clip
         frame = np.clip(np.round(np.float32(self.time) * np.float32(lib.fps)), 0,
                         int(lib.clip_length[c]) - 1)
         latent = self.latents[int(lib.clip_start[c]) + int(frame)][None]
         proprio = np.asarray(self.history[: self.pf.proprio_history], np.float32).reshape(1, -1)
         noise = self.noise_rng.standard_normal((1, self.pf.action_size), np.float32)
-        return np.asarray(self.student.act(latent, proprio, noise)[0], np.float64)
+        style = None
+        if self.styled:
+            style = self.style_latents[int(lib.clip_start[c]) + int(frame)][None]
+        return np.asarray(self.student.act(latent, proprio, noise, style, self.alpha)[0],
+                          np.float64)
 
     def apply(self, action: np.ndarray) -> StepResult:
         """One control period with ``action`` (J,), as ``TrackingEnv.step`` without reset."""

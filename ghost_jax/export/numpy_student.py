@@ -18,6 +18,10 @@ The math mirrors ``ghost_jax.student`` (B batch, L latent, P proprio history, A 
   given x_T, ``x_{t'} = c_x·x_t + c_0·x0_hat`` with ``c_x = √(1−ᾱ_{t'})/√(1−ᾱ_t)`` and
   ``c_0 = √ᾱ_{t'} − c_x·√ᾱ_t`` (the x0 → ε → x_{t'} identities folded), and the last step
   returns x0_hat itself;
+* content + style (RoboPerform, ``style_dim`` S > 0): block i's modulations read
+  ``SiLU(y + α·style_i(style))`` instead of ``SiLU(y)`` (the final layer keeps ``SiLU(y)``),
+  ``style`` (B, S) the audio (or motion) latent, α the style strength (0: the content-only
+  student exactly); ``content=False`` students see a zero content latent;
 * ``MLPStudent``: ``cond`` -> ELU MLP -> action (``noise`` is ignored).
 
 Speed at batch 1: everything that does not depend on x_t is computed outside the step loop.
@@ -83,6 +87,9 @@ class StudentArch:
       width, depth: denoiser width W and number of blocks (checked against the parameters).
       diffusion_steps: T of the cosine schedule; ddim_steps: k sampling steps.
       freq_dim: sinusoidal timestep features of ``TimestepEmbed``.
+      style_dim: S, width of the style latent (0: a content-only student).
+      style_strength: the default α of the style injection.
+      content: whether the content latent is seen (False: zeros, as trained).
     """
 
     action_dim: int
@@ -92,12 +99,18 @@ class StudentArch:
     diffusion_steps: int = 50
     ddim_steps: int = 2
     freq_dim: int = 256
+    style_dim: int = 0
+    style_strength: float = 1.0
+    content: bool = True
 
     @classmethod
     def from_config(cls, cfg: Any, action_dim: int, **overrides: Any) -> StudentArch:
-        """From a ``ghost_jax.student.dagger.StudentConfig`` (duck-typed: no JAX import)."""
+        """From a ``ghost_jax.student.dagger.StudentConfig`` (duck-typed: no JAX import); a
+        styled student's ``style_dim`` comes in ``overrides`` (the config does not hold it)."""
         fields = dict(kind=cfg.kind, width=cfg.width, depth=cfg.depth,
-                      diffusion_steps=cfg.diffusion_steps, ddim_steps=cfg.ddim_steps)
+                      diffusion_steps=cfg.diffusion_steps, ddim_steps=cfg.ddim_steps,
+                      style_strength=float(getattr(cfg, "style_strength", 1.0)),
+                      content=bool(getattr(cfg, "content", True)))
         return cls(action_dim=action_dim, **{**fields, **overrides})
 
 
@@ -149,6 +162,7 @@ class NumpyStudent:
       t_embed: (k, 1, W) ``TimestepEmbed`` of the k DDIM timesteps.
       adaln: (kernel, bias) of every block's ``adaln`` ((W, 3W): shift, scale, gate) and the
         final layer's ((W, 2W): shift, scale), each scale's bias + 1.
+      style: per block (kernel (S, W), bias (W,)) of ``style_i`` (empty: no style input).
       coef: (k−1, 2) DDIM step coefficients (``ddim_coefficients``).
       timesteps: (k,) DDIM timesteps.
     """
@@ -164,23 +178,29 @@ class NumpyStudent:
     blocks: tuple[tuple[tuple[Array, Array], tuple[Array, Array]], ...] = ()
     t_embed: Array | None = None
     adaln: tuple[tuple[Array, Array], ...] = ()
+    style: tuple[tuple[Array, Array], ...] = ()
     coef: tuple[tuple[np.float32, np.float32], ...] = ()
     timesteps: Array | None = None
 
     def condition(self, latent: Array, proprio: Array) -> Array:
         """cond (B, C) = concat(LatentMLP(latent (B, L)), normalised raw proprio (B, P))."""
         p = self.latent_mlp
-        embed = mlp(p, np.asarray(latent, np.float32), _num_hidden(p), _ELU, False)
+        latent = np.asarray(latent, np.float32)
+        if not self.arch.content:
+            latent = np.zeros_like(latent)
+        embed = mlp(p, latent, _num_hidden(p), _ELU, False)
         proprio = np.asarray(proprio, np.float32)
         if self.proprio_mean is not None:
             proprio = (proprio - self.proprio_mean) / self.proprio_std
         return np.concatenate([embed, proprio], axis=-1)
 
-    def act(self, latent: Array, proprio: Array, noise: Array | None = None) -> Array:
+    def act(self, latent: Array, proprio: Array, noise: Array | None = None,
+            style: Array | None = None, alpha: float | None = None) -> Array:
         """Action (B, A) from latent (B, L), raw proprio (B, P) and initial noise x_T (B, A).
 
         The diffusion student runs k DDIM steps (η = 0) from ``noise``; the MLP student
-        ignores it.
+        ignores it. A styled student (``arch.style_dim`` > 0) also needs ``style`` (B, S);
+        ``alpha`` overrides ``arch.style_strength``.
         """
         cond = self.condition(latent, proprio)
         if self.head is not None:
@@ -188,12 +208,34 @@ class NumpyStudent:
         if noise is None:
             raise ValueError("the diffusion student needs the initial noise x_T (B, A)")
         k, b, w = self.t_embed.shape[0], cond.shape[0], self.arch.width
-        y = _SILU(self.t_embed + _affine(self.cond_proj, cond)).reshape(k * b, w)
-        mods = [_affine(p, y).reshape(k, b, -1) for p in self.adaln]  # (k, B, 3W | 2W) each
+        y = self.t_embed + _affine(self.cond_proj, cond)  # (k, B, W)
+        if self.style:
+            mods = self._styled_mods(y, style, alpha)
+        else:
+            y = _SILU(y).reshape(k * b, w)
+            mods = [_affine(p, y).reshape(k, b, -1) for p in self.adaln]  # (k, B, 3W | 2W)
         x = np.asarray(noise, np.float32)
         for i, (c_x, c_0) in enumerate(self.coef):
             x = c_x * x + c_0 * self.denoise(x, [m[i] for m in mods])
         return self.denoise(x, [m[-1] for m in mods])
+
+    def _styled_mods(self, y: Array, style: Array | None, alpha: float | None) -> list[Array]:
+        """Per-step modulations (k, B, 3W | 2W) of a styled student: block i from
+        ``SiLU(y + α·style_i(style))``, the final layer from ``SiLU(y)``."""
+        s = self.arch.style_dim
+        if style is None:
+            raise ValueError(f"this student has a style input: give style (B, {s})")
+        style = np.asarray(style, np.float32)
+        if style.ndim != 2 or style.shape != (y.shape[1], s):
+            raise ValueError(f"style of shape {style.shape}: expected ({y.shape[1]}, {s})")
+        a = np.float32(self.arch.style_strength if alpha is None else alpha)
+        k, b, w = y.shape
+        mods = []
+        for p, st in zip(self.adaln[:-1], self.style, strict=True):
+            y_i = _SILU(y + a * _affine(st, style)).reshape(k * b, w)
+            mods.append(_affine(p, y_i).reshape(k, b, -1))
+        mods.append(_affine(self.adaln[-1], _SILU(y).reshape(k * b, w)).reshape(k, b, -1))
+        return mods
 
     def denoise(self, x_t: Array, mods: list[Array]) -> Array:
         """x0_hat (B, A) of x_t (B, A) given one step's modulations: per block (B, 3W) =
@@ -226,6 +268,8 @@ def build_student(arch: StudentArch, params: Mapping[str, Array]) -> NumpyStuden
     """
     if arch.kind not in ("diffusion", "mlp"):
         raise ValueError(f"unknown student kind {arch.kind!r}")
+    if arch.kind == "mlp" and (arch.style_dim or not arch.content):
+        raise ValueError("the MLP student has no style input (style_dim 0, content on)")
     tree = unflatten({k: _f32(v) for k, v in params.items()}, PREFIX)
     body = "mlp" if arch.kind == "mlp" else "denoiser"
     if "latent_mlp" not in tree or body not in tree:
@@ -254,10 +298,18 @@ def _stats(norm: Mapping[str, Array] | None) -> dict[str, Array]:
 
 def _denoiser_fields(arch: StudentArch, d: Mapping[str, Any]) -> dict[str, Any]:
     """``NumpyStudent`` fields of the denoiser parameter tree ``d`` (checked against ``arch``)."""
-    if any(k.startswith("style_") for k in d):
-        raise ValueError("style-injecting denoisers are not supported by the NumPy student")
     a, w = arch.action_dim, arch.width
     names = [f"block_{j}" for j in range(arch.depth)]
+    styles = sorted(k for k in d if k.startswith("style_"))
+    if arch.style_dim == 0 and styles:
+        raise ValueError(f"the denoiser has style layers {styles}, the config says style_dim 0")
+    if arch.style_dim > 0:
+        if styles != sorted(f"style_{j}" for j in range(arch.depth)):
+            raise ValueError(f"the denoiser has style layers {styles}, a styled student of "
+                             f"depth {arch.depth} needs one per block")
+        for j in range(arch.depth):
+            _check(f"denoiser/style_{j}/kernel", d[f"style_{j}"]["kernel"].shape,
+                   (arch.style_dim, w))
     found = sorted(k for k in d if k.startswith("block_"))
     if found != sorted(names):
         raise ValueError(f"the denoiser has blocks {found}, the config says depth {arch.depth}")
@@ -283,6 +335,7 @@ def _denoiser_fields(arch: StudentArch, d: Mapping[str, Any]) -> dict[str, Any]:
         adaln=tuple((_f32(p["kernel"]), _f32(p["bias"] + one_plus[:p["bias"].shape[0]]))
                     for p in adaln),
         coef=tuple((c[0], c[1]) for c in coef), timesteps=timesteps,
+        style=tuple(_pair(d[f"style_{j}"]) for j in range(arch.depth)) if arch.style_dim else (),
     )
 
 

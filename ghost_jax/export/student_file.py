@@ -20,7 +20,9 @@ A controller for it: keep the newest H proprio frames (H may exceed the teacher'
 the clip's per-frame windows to latents (N, L) once (``library_latents``), then each control
 step act on ``(latent at the reference's current frame, raw proprio history (H·P,),
 x_T ~ N(0, I) (A,))`` with ``StudentFile.student()``, which normalises the history itself; the
-action is used exactly as the teacher's. Loading and inference need only NumPy.
+action is used exactly as the teacher's. A content + style student (``arch.style_dim`` S > 0)
+also takes the style latent (S,) of the step (the audio adapter's, or in training the motion
+latent) and the style strength α. Loading and inference need only NumPy.
 """
 
 from __future__ import annotations
@@ -94,8 +96,8 @@ class StudentFile(PolicyFile):
         return super().tracking_config().with_buffer(self.proprio_history)
 
     def student(self) -> NumpyStudent:
-        """The NumPy student: ``act(latent (B, L), raw proprio (B, H·P), noise (B, A))`` -> (B, A),
-        normalising the proprio with the stored statistics."""
+        """The NumPy student: ``act(latent (B, L), raw proprio (B, H·P), noise (B, A)[, style
+        (B, S), alpha])`` -> (B, A), normalising the proprio with the stored statistics."""
         return build_student(self.arch, self.student_params)
 
     def encode_windows(self, windows: np.ndarray) -> np.ndarray:
@@ -204,7 +206,9 @@ def _check_student(sf: StudentFile) -> None:
     if student.proprio_mean is not None and student.proprio_mean.shape != (sf.proprio_size,):
         raise ValueError(f"proprio statistics of shape {student.proprio_mean.shape}, the history "
                          f"has {sf.proprio_size} features")
-    act = student.act(np.zeros((1, lat)), np.zeros((1, sf.proprio_size)), np.zeros((1, a)))
+    style = np.zeros((1, sf.arch.style_dim)) if sf.arch.style_dim else None
+    act = student.act(np.zeros((1, lat)), np.zeros((1, sf.proprio_size)), np.zeros((1, a)),
+                      style)
     enc = sf.encoder
     z = sf.encode_windows(np.zeros((1, int(enc["window"]), int(enc["num_features"]))))
     if act.shape != (1, a) or z.shape != (1, lat):
@@ -254,7 +258,9 @@ def export_student(run_dir: str | os.PathLike, out_path: str | os.PathLike) -> S
     teacher = policy_file_from_run(run.cfg.teacher_run)
     check_teacher_iteration(run.cfg, int(teacher.source["iteration"]),
                             log=lambda m: warnings.warn(m, stacklevel=2))
-    arch = StudentArch.from_config(run.cfg.student, run.env.action_size)
+    styled = getattr(run.cfg.student, "style_source", "none") != "none"
+    arch = StudentArch.from_config(run.cfg.student, run.env.action_size,
+                                   style_dim=int(run.latents.shape[-1]) if styled else 0)
     source = {"run_dir": str(run_dir.resolve()), "iteration": run.iteration,
               "env_steps": run.iteration * run.cfg.steps_per_iteration,
               "teacher_run": run.cfg.teacher_run, "latent_run": run.cfg.latent_run,

@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
-from typing import Any, Literal
+from typing import Any, Literal, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -69,6 +69,13 @@ class StudentConfig:
       diffusion_steps: T of the cosine schedule; ddim_steps: k at inference (2).
       beta_start, beta_iterations: teacher acts with probability β, linearly 0 after that.
       latent_noise: std of Gaussian noise added to the latents the student sees (robustness).
+      style_source: the style condition (RoboPerform's content + style student, diffusion
+        only): ``"none"`` (content only, RoboGhost) or ``"latent"``: a per-frame style latent
+        injected in every AdaLN block with strength α. In DAgger it is the motion latent of the
+        frame (the space the audio adapter is aligned to) unless ``StudentLatents`` bring
+        their own; at deploy it is the audio adapter's latent of the music.
+      style_strength: α in training (and the default at inference).
+      content: the content latent is seen (False: zeros, the "without content" ablation).
     """
 
     kind: Literal["diffusion", "mlp"] = "diffusion"
@@ -89,6 +96,54 @@ class StudentConfig:
     beta_start: float = 0.0
     beta_iterations: int = 0
     latent_noise: float = 0.0
+    style_source: Literal["none", "latent"] = "none"
+    style_strength: float = 1.0
+    content: bool = True
+
+    def __post_init__(self) -> None:
+        if self.style_source not in ("none", "latent"):
+            raise ValueError(f"style_source {self.style_source!r}: expected 'none' or 'latent'")
+        if self.kind == "mlp" and (self.style_source != "none" or not self.content):
+            raise ValueError("the MLP student has no style input: style_source 'latent' and "
+                             "content=False need kind 'diffusion'")
+        if not self.content and self.style_source == "none":
+            raise ValueError("content=False leaves a content-only student nothing to act on: "
+                             "give it a style (style_source 'latent')")
+
+    @property
+    def styled(self) -> bool:
+        return self.style_source != "none"
+
+
+class StudentLatents(NamedTuple):
+    """Per-frame conditions of a content + style student, in library order (or per env):
+    content (..., L) text or motion latents, style (..., S) audio (or motion) latents."""
+
+    content: jax.Array
+    style: jax.Array
+
+
+Latents = jax.Array | StudentLatents  # content only, or content + style
+
+
+def student_latents(cfg: StudentConfig, latents: Latents) -> Latents:
+    """What the student of ``cfg`` conditions on: the content array for a content-only student;
+    ``StudentLatents`` for a styled one (a plain array is its own style: ``style_source``),
+    the content zeroed when ``cfg.content`` is off.
+
+    Raises:
+      ValueError: style latents for a content-only student.
+    """
+    if not cfg.styled:
+        if isinstance(latents, StudentLatents):
+            raise ValueError("style latents given to a content-only student (style_source "
+                             "'none')")
+        return latents
+    if not isinstance(latents, StudentLatents):
+        latents = StudentLatents(latents, latents)
+    if not cfg.content:
+        latents = latents._replace(content=jnp.zeros_like(latents.content))
+    return latents
 
 
 @struct.dataclass
@@ -107,15 +162,17 @@ class Dagger:
     cfg: StudentConfig
     init: Callable
     update: Callable
-    # (params, proprio_norm, latent (N, L), raw proprio (N, H·P), seeds (N, 2), step) -> (N, A)
+    # (params, proprio_norm, latent (N, L) or StudentLatents, raw proprio (N, H·P), seeds (N, 2),
+    #  step, alpha=None) -> (N, A)
     act: Callable
 
 
-def student_inputs(env: TrackingEnv, state: EnvState, latents: jax.Array,
-                   history: int) -> tuple[jax.Array, jax.Array]:
+def student_inputs(env: TrackingEnv, state: EnvState, latents: Latents,
+                   history: int) -> tuple[Latents, jax.Array]:
     """(latent (N, L), raw proprio (N, H·P)) of batched env states: no explicit reference.
 
-    The latent is the one of the reference frame at the env's current time; proprio is the
+    The latent is the one of the reference frame at the env's current time (of each field,
+    when ``latents`` are ``StudentLatents``); proprio is the
     newest ``history`` = H frames of the env's proprioceptive buffer ``info.history``
     (N, H_buf, P): gravity, gyro, joints, velocities, last action, newest frame first.
 
@@ -126,12 +183,20 @@ def student_inputs(env: TrackingEnv, state: EnvState, latents: jax.Array,
     lib = env.lib
     frame = jnp.clip(jnp.round(state.info.time * lib.fps).astype(jnp.int32), 0,
                      lib.clip_length[state.info.clip] - 1)
-    latent = latents[lib.clip_start[state.info.clip] + frame]
+    latent = jax.tree.map(lambda z: z[lib.clip_start[state.info.clip] + frame], latents)
     buffer = state.info.history
     if buffer.shape[-2] < history:
         raise ValueError(f"the env keeps {buffer.shape[-2]} proprio frames, the student reads "
                          f"{history}: build it with TrackingConfig.with_buffer({history})")
     return latent, buffer[:, :history].reshape(buffer.shape[0], -1)
+
+
+def _split_like(key: jax.Array, tree: Any) -> Any:
+    """One key per leaf of ``tree``, in its structure (``key`` itself for a single leaf)."""
+    leaves, treedef = jax.tree.flatten(tree)
+    if len(leaves) == 1:
+        return jax.tree.unflatten(treedef, [key])
+    return jax.tree.unflatten(treedef, list(jax.random.split(key, len(leaves))))
 
 
 def init_proprio_norm(size: int) -> NormState:
@@ -168,7 +233,8 @@ def make_dagger(cfg: StudentConfig, env: TrackingEnv, teacher_policy: TeacherPol
     action_size = env.action_size
     sched = cosine_schedule(cfg.diffusion_steps)
     if cfg.kind == "diffusion":
-        net = DiffusionStudent(action_size, width=cfg.width, depth=cfg.depth)
+        net = DiffusionStudent(action_size, width=cfg.width, depth=cfg.depth,
+                               style_strength=cfg.style_strength)
     else:
         net = MLPStudent(action_size, hidden=cfg.mlp_hidden)
     optimizer = optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm),
@@ -176,14 +242,23 @@ def make_dagger(cfg: StudentConfig, env: TrackingEnv, teacher_policy: TeacherPol
     v_reset = jax.vmap(lambda e, k, p: e.reset(k, p), in_axes=(None, 0, None))
     v_step = jax.vmap(lambda e, s, a, p: e.step(s, a, p), in_axes=(None, 0, 0, None))
 
-    def act(params, norm: NormState, latent, proprio, seeds, step):
-        """Actions (N, A) of raw proprio (N, H·P), normalised with ``norm`` here."""
+    def apply(p, x_t, t, cond, alpha=None):
+        """The denoiser on cond = (latent (content only) or StudentLatents, proprio)."""
+        lat, pro = cond
+        if isinstance(lat, StudentLatents):
+            return net.apply(p, x_t, t, lat.content, pro, lat.style, alpha)
+        return net.apply(p, x_t, t, lat, pro)
+
+    def act(params, norm: NormState, latent, proprio, seeds, step, alpha=None):
+        """Actions (N, A) of raw proprio (N, H·P), normalised with ``norm`` here; ``alpha``
+        overrides the style strength of a styled student."""
         proprio = normalize_proprio(norm, proprio)
+        latent = student_latents(cfg, latent)
         if cfg.kind == "mlp":
             return net.apply(params, latent, proprio)
 
         def model(x_t, t, cond):
-            return net.apply(params, x_t, t, cond[0], cond[1])
+            return apply(params, x_t, t, cond, alpha)
 
         def one(seed, lat, pro):
             key = jax.random.fold_in(seed, step)
@@ -191,16 +266,19 @@ def make_dagger(cfg: StudentConfig, env: TrackingEnv, teacher_policy: TeacherPol
 
         return jax.vmap(one)(seeds, latent, proprio)
 
-    def init(key: jax.Array, env: TrackingEnv, latents: jax.Array) -> StudentState:
+    def init(key: jax.Array, env: TrackingEnv, latents: Latents) -> StudentState:
         k_net, k_env, k_seed, k_state = jax.random.split(key, 4)
         params = default_params(env.lib.num_clips, task=task)
         env_state = v_reset(env, jax.random.split(k_env, cfg.num_envs), params)
-        latent, proprio = student_inputs(env, env_state, latents, cfg.history)
+        latent, proprio = student_inputs(env, env_state, student_latents(cfg, latents),
+                                         cfg.history)
+        first = jax.tree.map(lambda z: z[:1], latent)
         if cfg.kind == "mlp":
-            net_params = net.init(k_net, latent[:1], proprio[:1])
+            net_params = net.init(k_net, first, proprio[:1])
         else:
             net_params = net.init(k_net, jnp.zeros((1, action_size)), jnp.zeros((1,), jnp.int32),
-                                  latent[:1], proprio[:1])
+                                  *((first.content, proprio[:1], first.style)
+                                    if cfg.styled else (first, proprio[:1])))
         norm = init_proprio_norm(proprio.shape[-1])
         return StudentState(params=net_params, opt_state=optimizer.init(net_params),
                             proprio_norm=norm, env_state=env_state,
@@ -213,12 +291,10 @@ def make_dagger(cfg: StudentConfig, env: TrackingEnv, teacher_policy: TeacherPol
             return mlp_student_loss(net_params, lambda p, c: net.apply(p, *c), (latent, proprio),
                                     label)
 
-        def apply(p, x_t, t, c):
-            return net.apply(p, x_t, t, c[0], c[1])
-
         return diffusion_loss(net_params, apply, sched, key, (latent, proprio), label)
 
-    def iteration(state: StudentState, env: TrackingEnv, latents: jax.Array, teacher: Any):
+    def iteration(state: StudentState, env: TrackingEnv, latents: Latents, teacher: Any):
+        latents = student_latents(cfg, latents)
         env_params = default_params(env.lib.num_clips, task=task)
         frac = jnp.clip(state.iteration / max(cfg.beta_iterations, 1), 0.0, 1.0)
         beta = cfg.beta_start * (1.0 - frac) if cfg.beta_iterations else 0.0
@@ -227,7 +303,9 @@ def make_dagger(cfg: StudentConfig, env: TrackingEnv, teacher_policy: TeacherPol
             env_state, t = carry
             k_mix, k_noise = jax.random.split(key)
             latent, proprio = student_inputs(env, env_state, latents, cfg.history)
-            latent = latent + cfg.latent_noise * jax.random.normal(k_noise, latent.shape)
+            latent = jax.tree.map(
+                lambda z, k: z + cfg.latent_noise * jax.random.normal(k, z.shape), latent,
+                _split_like(k_noise, latent))
             label = teacher_policy(teacher, env_state.obs.actor)
             student = act(state.params, state.proprio_norm, latent, proprio, state.seeds,
                           state.iteration * cfg.rollout_steps + t)
@@ -241,8 +319,8 @@ def make_dagger(cfg: StudentConfig, env: TrackingEnv, teacher_policy: TeacherPol
         key, k_roll, k_sgd = jax.random.split(state.key, 3)
         (env_state, _), data = jax.lax.scan(one_step, (state.env_state, jnp.int32(0)),
                                             jax.random.split(k_roll, cfg.rollout_steps))
-        flat = {k: data[k].reshape(-1, *data[k].shape[2:]) for k in ("latent", "proprio",
-                                                                       "label")}
+        flat = jax.tree.map(lambda x: x.reshape(-1, *x.shape[2:]),
+                            {k: data[k] for k in ("latent", "proprio", "label")})
         # Statistics first, then SGD on the rollout normalised with them (module docstring).
         norm = state.proprio_norm
         if cfg.normalize_proprio:
@@ -253,8 +331,8 @@ def make_dagger(cfg: StudentConfig, env: TrackingEnv, teacher_policy: TeacherPol
             params, opt_state = carry
             k_perm, k_mb = jax.random.split(k)
             perm = jax.random.permutation(k_perm, flat["label"].shape[0])
-            mbs = {n: x[perm].reshape(cfg.num_minibatches, -1, *x.shape[1:])
-                   for n, x in flat.items()}
+            mbs = jax.tree.map(lambda x: x[perm].reshape(cfg.num_minibatches, -1, *x.shape[1:]),
+                               flat)
 
             def sgd(carry, xs):
                 params, opt_state = carry
@@ -281,7 +359,7 @@ def make_dagger(cfg: StudentConfig, env: TrackingEnv, teacher_policy: TeacherPol
                             env_state=env_state, key=key, iteration=state.iteration + 1)
         return new, metrics
 
-    def update(state: StudentState, env: TrackingEnv, latents: jax.Array, teacher: Any):
+    def update(state: StudentState, env: TrackingEnv, latents: Latents, teacher: Any):
         """``iterations_per_update`` DAgger iterations labelled by ``teacher`` (its params)."""
         return jax.lax.scan(lambda s, _: iteration(s, env, latents, teacher), state, None,
                             length=cfg.iterations_per_update)

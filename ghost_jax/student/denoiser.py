@@ -12,7 +12,9 @@ condition vector:
 Every modulation layer and the output layer start at zero, so the untrained model outputs 0
 and each block starts as the identity; the other Dense layers use Xavier-uniform. LayerNorms
 have no affine parameters (the modulation supplies them). ``DiffusionStudent`` puts the
-RoboGhost condition in front: cond = concat(LatentMLP(motion latent), proprio history).
+RoboGhost condition in front: cond = concat(LatentMLP(motion latent), proprio history); with a
+style input (RoboPerform's content + style student) the content is that latent and the style
+latent is added to every block's y with strength α.
 """
 
 from __future__ import annotations
@@ -97,8 +99,11 @@ class AdaLNDenoiser(nn.Module):
       width: hidden width W.
       depth: number of residual blocks.
       freq_dim: sinusoidal timestep features.
-      style_strength: α of the layer-wise style injection (RoboPerform). Style layers exist only
-        when the module is initialised with a ``style`` input.
+      style_strength: default α of the layer-wise style injection (RoboPerform); a call's
+        ``alpha`` overrides it (traced: one compile serves every α). Style layers exist only
+        when the module is initialised with a ``style`` input. α = 0 leaves every block's y
+        as the content-only denoiser's, so the output equals that of the same parameters
+        without the style layers.
     """
 
     action_dim: int
@@ -109,16 +114,19 @@ class AdaLNDenoiser(nn.Module):
 
     @nn.compact
     def __call__(
-        self, x_t: jax.Array, t: jax.Array, cond: jax.Array, style: jax.Array | None = None
+        self, x_t: jax.Array, t: jax.Array, cond: jax.Array, style: jax.Array | None = None,
+        alpha: jax.Array | float | None = None,
     ) -> jax.Array:
-        """x_t (..., A), int timesteps t (...), cond (..., C), style (..., S) -> x0_hat (..., A)."""
+        """x_t (..., A), int timesteps t (...), cond (..., C), style (..., S), α (scalar or
+        (...)) -> x0_hat (..., A)."""
+        alpha = self.style_strength if alpha is None else jnp.asarray(alpha)[..., None]
         x = nn.Dense(self.width, kernel_init=_XAVIER, name="in_proj")(x_t)
         y = (TimestepEmbed(self.width, self.freq_dim, name="t_embed")(t)
              + nn.Dense(self.width, kernel_init=_XAVIER, name="cond_proj")(cond))
         for i in range(self.depth):
             y_i = y
             if style is not None:
-                y_i = y + self.style_strength * nn.Dense(
+                y_i = y + alpha * nn.Dense(
                     self.width, kernel_init=_XAVIER, name=f"style_{i}")(style)
             x = AdaLNBlock(self.width, name=f"block_{i}")(x, y_i)
         return FinalLayer(self.action_dim, name="final")(x, y)
@@ -160,10 +168,13 @@ class DiffusionStudent(nn.Module):
     @nn.compact
     def __call__(
         self, x_t: jax.Array, t: jax.Array, latent: jax.Array, proprio: jax.Array,
-        style: jax.Array | None = None,
+        style: jax.Array | None = None, alpha: jax.Array | float | None = None,
     ) -> jax.Array:
-        """x_t (..., A), t (...), latent (..., L), proprio (..., P), style (..., S) -> (..., A)."""
+        """x_t (..., A), t (...), latent (..., L), proprio (..., P), style (..., S), α -> (..., A).
+
+        ``latent`` is the content condition (text or motion latent); ``style`` (the audio
+        latent, RoboPerform) is injected in every block with strength α."""
         embed = LatentMLP(self.latent_hidden, self.latent_out, name="latent_mlp")(latent)
         denoiser = AdaLNDenoiser(self.action_dim, self.width, self.depth,
                                  style_strength=self.style_strength, name="denoiser")
-        return denoiser(x_t, t, student_condition(embed, proprio), style)
+        return denoiser(x_t, t, student_condition(embed, proprio), style, alpha)

@@ -44,7 +44,8 @@ def student_policy(
         student's ``dagger.cfg.history`` frames).
       dagger: the student's ``Dagger`` (``act`` and the history length).
       params: the student's parameters; norm: its proprio running statistics.
-      latents: (N_frames, L) latents of ``env.lib`` in library order.
+      latents: (N_frames, L) latents of ``env.lib`` in library order (``StudentLatents`` of
+        content and style for a styled student; a plain array is its own style).
       seeds: (N, 2) per-env DDIM noise seeds (one per batched env state).
       noise: σ of the Gaussian noise added to the latents (0: none).
       key: the noise's key (step t draws with ``fold_in(key, t)``); needed when σ may be > 0.
@@ -53,7 +54,8 @@ def student_policy(
 
     def policy(state: EnvState, step: jax.Array) -> jax.Array:
         latent, proprio = student_inputs(env, state, latents, dagger.cfg.history)
-        latent = latent + noise * jax.random.normal(jax.random.fold_in(key, step), latent.shape)
+        k = jax.random.fold_in(key, step)
+        latent = jax.tree.map(lambda z: z + noise * jax.random.normal(k, z.shape), latent)
         return dagger.act(params, norm, latent, proprio, seeds, step)
 
     return policy

@@ -179,3 +179,72 @@ def test_inference_needs_no_jax(tmp_path):
         "assert not bad, bad\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
+
+
+S = 6  # style latent width (audio latents of another width than the content's)
+
+
+def _styled_student(cfg: StudentConfig):
+    """(JAX variables, statistics, NumPy student) of a content + style diffusion student."""
+    net = DiffusionStudent(A, width=cfg.width, depth=cfg.depth)
+    variables = _random_variables(net, jnp.zeros((1, A)), jnp.zeros((1,), jnp.int32),
+                                  jnp.zeros((1, L)), jnp.zeros((1, P)), jnp.zeros((1, S)))
+    norm = _norm()
+    arch = StudentArch.from_config(cfg, A, style_dim=S)
+    return variables, norm, build_student(arch, student_params(variables, norm))
+
+
+@pytest.mark.parametrize("k,content", [(1, True), (2, True), (2, False)])
+def test_styled_student_matches_dagger_act(k, content):
+    """Content + style: the NumPy student equals DAgger's ``act`` at α = 0, 0.5, 1 (one
+    compile: α is traced), and at α = 0 it equals the content-only NumPy student."""
+    from ghost_jax.student.dagger import StudentLatents
+
+    cfg = StudentConfig(ddim_steps=k, style_source="latent", style_strength=0.7,
+                        content=content, **SMALL)
+    variables, norm, student = _styled_student(cfg)
+    assert student.arch.style_strength == 0.7 and student.arch.content is content
+    latent, proprio, seeds = _inputs(3)
+    style = np.random.default_rng(4).normal(size=(B, S)).astype(np.float32)
+    act = jax.jit(make_dagger(cfg, types.SimpleNamespace(action_size=A), None).act)
+    noise = _dagger_noise(seeds, 5)
+    outs = {}
+    for alpha in (0.0, 0.5, 1.0):
+        want = np.asarray(act(variables, norm, StudentLatents(latent, style), proprio, seeds, 5,
+                              alpha))
+        got = student.act(latent, proprio, noise, style, alpha)
+        np.testing.assert_allclose(got, want, atol=1e-5, rtol=1e-5)
+        outs[alpha] = got
+    assert float(np.std(outs[1.0])) > 0.1 and not np.allclose(outs[0.5], outs[0.0], atol=1e-3)
+    default = np.asarray(act(variables, norm, StudentLatents(latent, style), proprio, seeds, 5))
+    np.testing.assert_allclose(student.act(latent, proprio, noise, style), default, atol=1e-5,
+                               rtol=1e-5)  # no α: the exported strength
+    # α = 0 is the content-only student built from the same parameters minus the style layers
+    den = {n: v for n, v in variables["params"]["denoiser"].items() if not n.startswith("style_")}
+    plain = {"params": {**variables["params"], "denoiser": den}}
+    plain_arch = StudentArch.from_config(StudentConfig(ddim_steps=k, **SMALL), A)
+    plain_student = build_student(plain_arch, student_params(plain, norm))
+    lat = latent if content else np.zeros_like(latent)
+    np.testing.assert_allclose(outs[0.0], plain_student.act(lat, proprio, noise), atol=1e-6)
+    if not content:  # the content latent is not seen
+        np.testing.assert_array_equal(student.act(latent + 1.0, proprio, noise, style, 0.5),
+                                      outs[0.5])
+
+
+def test_styled_student_validation():
+    cfg = StudentConfig(style_source="latent", **SMALL)
+    variables, norm, student = _styled_student(cfg)
+    flat = student_params(variables, norm)
+    latent, proprio, _ = _inputs()
+    noise = np.zeros((B, A), np.float32)
+    with pytest.raises(ValueError, match="style input"):
+        student.act(latent, proprio, noise)
+    with pytest.raises(ValueError, match="style of shape"):
+        student.act(latent, proprio, noise, np.zeros((B, S + 1)))
+    with pytest.raises(ValueError, match="style_dim 0"):
+        build_student(StudentArch.from_config(cfg, A), flat)
+    with pytest.raises(ValueError, match="style_0/kernel"):
+        build_student(StudentArch.from_config(cfg, A, style_dim=S + 1), flat)
+    no_block = {k: v for k, v in flat.items() if "style_1" not in k}
+    with pytest.raises(ValueError, match="one per block"):
+        build_student(StudentArch.from_config(cfg, A, style_dim=S), no_block)
