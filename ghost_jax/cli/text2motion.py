@@ -259,6 +259,12 @@ class RunText(PromptArgs):
     """mp4 (or .gif) of the student with the generated motion as a translucent ghost."""
     fps: float | None = None
     ghost_offset: tuple[float, float, float] = (0.0, 1.0, 0.0)
+    audio: Path | None = None
+    """Music (wav, flac, ogg) as the style of a content + style student (needs --audio-run)."""
+    audio_run: Path | None = None
+    """Audio run directory (``ghost-jax train audio``) whose adapter makes the style latents."""
+    alpha: float | None = None
+    """Style strength in [0, 1] (0: content only; default: the student's)."""
 
 
 def student_on_generated(pf: Any, generated: Any) -> Any:
@@ -275,13 +281,17 @@ def student_on_generated(pf: Any, generated: Any) -> Any:
         raise ValueError(f"reference has {runner.lib.num_frames} frames, {latents.shape[0]} "
                          "latents were generated")
     runner.latents = latents
+    if runner.styled:  # without music the generated latents are their own style, as in DAgger
+        runner.style_latents = latents
     return runner
 
 
 def run_text(cmd: RunText, embedder: Any = None) -> int:
-    """Generate latents, then play the student on them; ``embedder`` as in ``run_generate``."""
+    """Generate latents, then play the student on them (with ``--audio``, the song's adapter
+    latents as its style: ``cli.perform``); ``embedder`` as in ``run_generate``."""
     import jax
 
+    from ghost_jax.cli import perform
     from ghost_jax.cli.export import resolve_policy
     from ghost_jax.conditioning.text2motion.run import (
         default_embedder,
@@ -292,6 +302,7 @@ def run_text(cmd: RunText, embedder: Any = None) -> int:
     from ghost_jax.runs import expect_kind
 
     checked_prompts(cmd.text, cmd.then)
+    perform.check_style_flags(cmd.audio, cmd.audio_run, cmd.alpha)
     gen_cmd = Generate(run=cmd.generator, text=cmd.text, out=Path("unused.npz"),
                        then=cmd.then, at=cmd.at, seconds=cmd.seconds)
     prompts, lengths = prompt_lengths(gen_cmd, float(expect_kind(cmd.generator,
@@ -302,6 +313,11 @@ def run_text(cmd: RunText, embedder: Any = None) -> int:
     if not isinstance(pf, StudentFile):
         raise ValueError(f"{cmd.student}: a teacher policy; --student needs a student (it acts "
                          "on latents)")
+    perform.check_student_style(pf, cmd.student, cmd.audio, cmd.alpha)
+    style = None
+    if cmd.audio is not None:  # a bad song fails before the generator runs
+        style = perform.song_style(cmd.audio_run, cmd.audio, sum(lengths), 1.0 / pf.control_dt,
+                                   pf.arch.style_dim)
     run = load_text2motion_run(cmd.generator)
     source = pf.source.get("latent_run")
     if source and Path(source).resolve() != Path(run.cfg.latent_run).resolve():
@@ -315,19 +331,27 @@ def run_text(cmd: RunText, embedder: Any = None) -> int:
 
         print(f"wrote {save_canonical(out.clip, cmd.out, load_robot(pf.robot))}")
     runner = student_on_generated(pf, out)
+    if style is not None:
+        perform.set_style(runner, style.latents, cmd.alpha)
+    elif cmd.alpha is not None:
+        runner.alpha = cmd.alpha
+    from ghost_jax.eval.dance import DanceRecorder
+
     steps = int(runner.lib.clip_length[0]) - 1
+    dance = DanceRecorder() if style is not None else None
     if cmd.video is not None:
         from ghost_jax.eval.video import NoGLBackend, record
 
         try:
             path, frames, rec = record(runner, 0, cmd.video, steps, cmd.fps, cmd.width,
-                                       cmd.height, cmd.ghost_offset, fast=cmd.fast_render)
+                                       cmd.height, cmd.ghost_offset, fast=cmd.fast_render,
+                                       on_step=dance)
         except NoGLBackend as err:
             print(f"error: {err}", file=sys.stderr)
             return 2
         print(f"wrote {path} ({frames} frames)")
     else:
-        rec = runner.rollout(0, steps, stop_on_done=False)
+        rec = runner.rollout(0, steps, stop_on_done=False, on_step=dance)
     term = rec["termination"] > 0
     first = int(term.argmax()) + 1 if term.any() else None
     alive = slice(0, first or len(rec["done"]))
@@ -335,4 +359,6 @@ def run_text(cmd: RunText, embedder: Any = None) -> int:
     print(f"{' | '.join(prompts)}: {len(rec['done'])} steps, E_mpkpe {mpkpe:.3f} m, E_mpjpe "
           f"{mpjpe:.3f} rad" + (f" (to the termination at step {first}, {rec['cause']})"
                                 if first else ", no termination"))
+    if style is not None:
+        print(perform.dance_line(dance.arrays(), first or len(rec["done"]), style))
     return 0

@@ -160,10 +160,11 @@ def frame_steps(num_steps: int, control_dt: float, fps: float) -> list[int]:
 
 def record(runner, clip: int, path: str | os.PathLike, steps: int | None = None,
            fps: float | None = None, width: int = 640, height: int = 480,
-           ghost_offset: Sequence[float] = (0.0, 1.0, 0.0), fast: bool = False
-           ) -> tuple[Path, int, dict]:
+           ghost_offset: Sequence[float] = (0.0, 1.0, 0.0), fast: bool = False,
+           on_step=None) -> tuple[Path, int, dict]:
     """Play ``clip`` with ``runner`` (a ``MujocoRunner``) for ``steps`` control steps (default:
     the clip) without stopping at terminations, rendering the robot and its reference ghost.
+    ``on_step(runner, result)`` is also called after every step (e.g. ``dance.DanceRecorder``).
 
     Returns (written path, number of frames, rollout records).
     """
@@ -176,6 +177,8 @@ def record(runner, clip: int, path: str | os.PathLike, steps: int | None = None,
     def grab(r, _result) -> None:
         if r.steps in keep:
             frames.append(renderer.render(r.data, r.reference_qpos()))
+        if on_step is not None:
+            on_step(r, _result)
 
     try:
         records = runner.rollout(clip, max_steps=steps, stop_on_done=False, on_step=grab)
