@@ -22,12 +22,13 @@ from ghost_jax.conditioning.audio.train import AdapterTrainConfig, init_state, m
 
 
 def untrained_audio_run(run_dir: Path, latent_dim: int, latent_run: Path | str = "unused",
-                        features: AudioFeatureConfig = AudioFeatureConfig(n_mels=16,
-                                                                          chroma=False),
+                        features: AudioFeatureConfig | None = None,
                         width: int = 16, layers: int = 1, heads: int = 2,
                         window_s: float = 2.0, seed: int = 0) -> Path:
-    """Write an audio run of a random ``layers``-layer adapter to ``latent_dim``-d latents."""
+    """Write an audio run of a random ``layers``-layer adapter to ``latent_dim``-d latents
+    (``features`` default: 16 mel bands, no chroma)."""
     run_dir = Path(run_dir)
+    features = features or AudioFeatureConfig(n_mels=16, chroma=False)
     train = AdapterTrainConfig(window_s=window_s, hop_s=1.0)
     cfg = AudioRunConfig(width=width, layers=layers, heads=heads, train=train, features=features,
                          seed=seed)

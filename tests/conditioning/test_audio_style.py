@@ -6,13 +6,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-librosa = pytest.importorskip("librosa")
-sf = pytest.importorskip("soundfile")
-
 from ghost_jax.conditioning.audio.features import AudioError, AudioFeatureConfig, audio_features
 from ghost_jax.conditioning.audio.run import load_audio_run
 from ghost_jax.conditioning.audio.style import style_latents
 from ghost_jax.testing.audio_run import untrained_audio_run
+
+librosa = pytest.importorskip("librosa")
+sf = pytest.importorskip("soundfile")
 
 SR, L = 22050, 8
 
@@ -52,6 +52,6 @@ def test_bad_music_is_refused_clearly(song, tmp_path):
         style_latents(run, tmp_path / "missing.wav", 100, 50.0)
     junk = tmp_path / "junk.wav"
     junk.write_text("not audio")
-    with pytest.raises(AudioError, match="junk.wav"):
+    with pytest.raises(AudioError, match=r"junk\.wav"):
         style_latents(run, junk, 100, 50.0)
     assert issubclass(AudioError, ValueError)

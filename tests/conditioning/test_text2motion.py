@@ -300,8 +300,9 @@ def test_bad_prompts_are_refused_before_anything_loads(tmp_path, flags, flag):
     assert not (tmp_path / "x.npz").exists()
 
 
-def _student_file(latent_run, tmp_path):
-    """An untrained (random) diffusion student file on the latent run's autoencoder."""
+def _student_file(latent_run, tmp_path, style_dim: int = 0, scale: float = 0.05):
+    """An untrained (random) diffusion student file on the latent run's autoencoder (a content
+    + style one with ``style_dim``-d style latents when it is > 0)."""
     from ghost_jax.conditioning.latent_run import load_latent_run
     from ghost_jax.envs import observations as O
     from ghost_jax.envs.config import TrackingConfig
@@ -326,18 +327,19 @@ def _student_file(latent_run, tmp_path):
     teacher = build_policy_file(net_cfg, rand(jax.eval_shape(network.init, jax.random.PRNGKey(0)),
                                               0.1), spec, env_cfg, actor_spec)
     student = StudentConfig(kind="diffusion", history=2, width=16, depth=1, diffusion_steps=10,
-                            ddim_steps=2)
+                            ddim_steps=2, style_source="latent" if style_dim else "none")
     a = spec.num_joints
     p = student.history * sum(O.proprio_sizes(a).values())
     ae, ae_params = load_latent_run(latent_run)
+    style = (jnp.zeros((1, style_dim)),) if style_dim else ()
     variables = rand(jax.eval_shape(DiffusionStudent(a, width=16, depth=1).init,
                                     jax.random.PRNGKey(0), jnp.zeros((1, a)),
                                     jnp.zeros((1,), jnp.int32), jnp.zeros((1, ae.latent_dim)),
-                                    jnp.zeros((1, p))), 0.05)
-    sf = build_student_file(teacher, StudentArch.from_config(student, a), variables, ae,
-                            ae_params, 50.0, {"latent_run": str(latent_run)},
+                                    jnp.zeros((1, p)), *style), scale)
+    sf = build_student_file(teacher, StudentArch.from_config(student, a, style_dim=style_dim),
+                            variables, ae, ae_params, 50.0, {"latent_run": str(latent_run)},
                             history=student.history)
-    return save_student_file(sf, tmp_path / "student.npz")
+    return save_student_file(sf, tmp_path / ("styled.npz" if style_dim else "student.npz"))
 
 
 def test_run_text_drives_a_student_on_generated_latents(t2m_run, tmp_path, capsys):
@@ -352,6 +354,63 @@ def test_run_text_drives_a_student_on_generated_latents(t2m_run, tmp_path, capsy
     out = capsys.readouterr().out
     assert load_motion(tmp_path / "reference.npz").num_frames == 20
     assert re.search(r"squat down: \d+ steps, E_mpkpe \d+\.\d+ m", out), out
+
+
+@pytest.fixture()
+def song_setup(t2m_run, tmp_path, capsys):
+    """(play(*flags) -> printed lines, the song flags, run_text's base args, root) for a random
+    content + style student, a 2 s click track and an untrained audio run."""
+    librosa = pytest.importorskip("librosa")
+    sf = pytest.importorskip("soundfile")
+    from ghost_jax.cli.text2motion import RunText, run_text
+    from ghost_jax.testing.audio_run import untrained_audio_run
+
+    root, _ = t2m_run
+    song = tmp_path / "song.wav"
+    sr = 22050
+    sf.write(str(song), librosa.clicks(times=np.arange(0.1, 1.9, 0.2), sr=sr,
+                                       length=2 * sr).astype(np.float32), sr)
+    audio_run = untrained_audio_run(tmp_path / "audio_run", latent_dim=8)
+    styled = str(_student_file(root / "latent", tmp_path, style_dim=8, scale=0.5))
+    base = ["--text", "squat down", "--student", styled, "--generator", str(root / "run"),
+            "--seconds", "0.4"]
+
+    def play(*flags):
+        assert run_text(tyro.cli(RunText, args=[*base, *flags]), embedder=BagOfWords()) == 0
+        return capsys.readouterr().out.splitlines()
+
+    return play, ["--audio", str(song), "--audio-run", str(audio_run)], base, root
+
+
+def test_run_text_with_a_song_styles_the_student(song_setup, tmp_path):
+    """``run --audio SONG --audio-run RUN --alpha A``: a random content + style student plays
+    the generated motion with the song's adapter latents as style and the dance is scored; a
+    content-only student and a song shorter than the clip are refused."""
+    from ghost_jax.cli.perform import StyleFlagError
+    from ghost_jax.cli.text2motion import RunText, run_text
+    from ghost_jax.conditioning.audio.features import AudioError
+
+    play, song_flags, base, root = song_setup
+    half = play(*song_flags, "--alpha", "0.5")
+    assert re.search(r"squat down: \d+ steps, E_mpkpe \d+\.\d+ m", half[0]), half
+    # the random student falls early: the dance is scored up to its termination
+    assert re.match(r"dance: (BAS \d\.\d{3} \(\d+ music beats|fewer than 3 steps|no music beat "
+                    r"in the \d\.\d\d s played)", half[1]), half
+    plain = str(_student_file(root / "latent", tmp_path))
+    cmd = tyro.cli(RunText, args=[*base[:3], plain, *base[4:], *song_flags])
+    with pytest.raises(StyleFlagError, match="content-only student"):
+        run_text(cmd, embedder=BagOfWords())
+    cmd = tyro.cli(RunText, args=[*base[:-1], "3.0", *song_flags])
+    with pytest.raises(AudioError, match="shorter than the clip"):
+        run_text(cmd, embedder=BagOfWords())
+
+
+@pytest.mark.slow  # three more plays (~15 s each on a busy 2-core CPU)
+def test_run_text_alpha_zero_does_not_hear_the_song(song_setup):
+    play, song_flags, _, _ = song_setup
+    off, silent = play(*song_flags, "--alpha", "0"), play("--alpha", "0")
+    assert off[0] == silent[0]  # α = 0: the song is not heard
+    assert play(*song_flags, "--alpha", "0.5")[0] != off[0]  # α = 0.5: it is
 
 
 # ------------------------------------------------- the clip split and the evaluator's adapter
