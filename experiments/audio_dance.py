@@ -188,6 +188,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seconds", type=float, default=10.0)
     parser.add_argument("--device", default="2-core dev CPU",
                         help="where it ran (MuJoCo playback and the scores run on the CPU)")
+    parser.add_argument("--note", default=None, help="recorded as given (what the run is)")
     parser.add_argument("--out", type=Path, default=Path("experiments/results/audio_dance.json"))
     argv = sys.argv[1:] if argv is None else argv
     args = parser.parse_args(argv)
@@ -206,7 +207,7 @@ def main(argv: list[str] | None = None) -> int:
     cache = args.pairs / ".features"
     record = {
         **provenance("experiments.audio_dance", argv),
-        "device": args.device,
+        "device": args.device, "note": args.note,
         "versions": versions(["librosa", "soundfile", "mujoco", "flax"]),
         "data": {"pairs": str(args.pairs), "clips": clips, "seconds": args.seconds,
                  "synth": manifest["config"], "motion_fps": manifest.get("motion_fps")},
