@@ -344,3 +344,23 @@ def test_export_student_run(parts, tmp_path, capsys):
     np.testing.assert_array_equal(sf.student_params["student/proprio_norm/std"], 1.0)
     np.testing.assert_array_equal(sf.student_params["student/denoiser/in_proj/kernel"],
                                   saved["params"]["params"]["denoiser"]["in_proj"]["kernel"])
+    # A content + style run: its style layers and strength travel; playback feeds the style.
+    styled = dataclasses.replace(student, style_source="latent", style_strength=0.6)
+    styled_saved = _student_run(tmp_path / "styled", styled, t_cfg, lib, rng, legacy=False)
+    assert "style_0" in styled_saved["params"]["params"]["denoiser"]
+    assert main(["export", str(tmp_path / "styled")]) == 0
+    styled_sf = load_student_file(tmp_path / "styled" / "student.npz")
+    assert styled_sf.arch.style_dim == 8 and styled_sf.arch.style_strength == 0.6
+    np.testing.assert_array_equal(styled_sf.student_params["student/denoiser/style_0/kernel"],
+                                  styled_saved["params"]["params"]["denoiser"]["style_0"]["kernel"])
+    runner = MujocoRunner(styled_sf, lib)
+    assert runner.styled and runner.style_latents is runner.latents
+
+    def first_action(style, alpha):
+        runner.reset(0)
+        runner.style_latents, runner.alpha = style, alpha
+        return runner.act()
+
+    z = np.zeros_like(runner.latents)
+    np.testing.assert_array_equal(first_action(z, 0.0), first_action(runner.latents, 0.0))
+    assert not np.allclose(first_action(z, 1.0), first_action(runner.latents, 1.0))
