@@ -23,6 +23,14 @@ default AE: std 0.37–1.7, |mean| < 0.4 on the built-in clips; std 0.7–1.3 on
 it passes through its own ``LatentMLP`` first, and the latent-noise σ of the robustness sweep
 stays in the AE's units.
 
+Content + style (RoboPerform, ``StudentConfig.style_source="latent"``): the latents may be
+``StudentLatents(content, style)``, both (N_frames, ·) in library order and indexed alike; the
+content goes through ``LatentMLP`` into the condition as above, the style is injected in every
+AdaLN block with strength α (``style_strength``; ``act(..., alpha)`` overrides it, α = 0 is
+the content-only student). A plain latent array is its own style (the motion latent: the space
+the audio adapter is aligned to), so DAgger needs no music; at deploy the song's adapter
+latents take its place (``cli.perform``).
+
 ``make_dagger(cfg, env, teacher_policy)`` returns pure ``init`` / ``update`` / ``act``; latents
 (N_frames, L) in library order, the env and the teacher's parameters are arguments of every
 compiled function (never constants baked into the program), so one compile serves any teacher
