@@ -94,6 +94,27 @@ def reference_terms(
     return terms
 
 
+def robot_privileged_terms(
+    robot: RobotKinematics, anchor: int, foot_force: jax.Array, body_weight: float,
+    domain: DomainSample,
+) -> dict[str, jax.Array]:
+    """Critic-only terms of the robot alone (no reference): name -> (size,). Body poses are in
+    the anchor frame; ``foot_force`` (2,) N is given in body weights."""
+    anchor_pos = robot.body_pos[anchor]
+    anchor_quat = robot.body_quat[anchor][None]
+    inv_anchor = gmath.quat_conj(anchor_quat)
+    body_pos = gmath.inv_rotate(robot.body_pos - anchor_pos, anchor_quat)
+    body_ori = gmath.quat_to_tan_norm(gmath.quat_mul(inv_anchor, robot.body_quat))
+    return {
+        "lin_vel": gmath.inv_rotate(robot.root_lin_vel, robot.root_quat),
+        "root_height": robot.root_pos[2:3],
+        "body_pos": body_pos.reshape(-1),
+        "body_ori": body_ori.reshape(-1),
+        "foot_force": foot_force / body_weight,
+        "domain": domain.as_vector(),
+    }
+
+
 def privileged_terms(
     robot: RobotKinematics,
     rel: RelativeReference,
@@ -102,25 +123,17 @@ def privileged_terms(
     body_weight: float,
     domain: DomainSample,
 ) -> dict[str, jax.Array]:
-    """Critic-only terms: name -> (size,)."""
-    anchor_pos = robot.body_pos[anchor]
+    """Critic-only terms: ``robot_privileged_terms`` and the body errors against the
+    reference ``rel``: name -> (size,)."""
     anchor_quat = robot.body_quat[anchor][None]
-    inv_anchor = gmath.quat_conj(anchor_quat)
-    body_pos = gmath.inv_rotate(robot.body_pos - anchor_pos, anchor_quat)
-    body_ori = gmath.quat_to_tan_norm(gmath.quat_mul(inv_anchor, robot.body_quat))
     pos_err = gmath.inv_rotate(rel.body_pos - robot.body_pos, anchor_quat)
     ori_err = gmath.quat_to_tan_norm(
         gmath.quat_mul(gmath.quat_conj(robot.body_quat), rel.body_quat)
     )
     return {
-        "lin_vel": gmath.inv_rotate(robot.root_lin_vel, robot.root_quat),
-        "root_height": robot.root_pos[2:3],
-        "body_pos": body_pos.reshape(-1),
-        "body_ori": body_ori.reshape(-1),
+        **robot_privileged_terms(robot, anchor, foot_force, body_weight, domain),
         "body_pos_error": pos_err.reshape(-1),
         "body_ori_error": ori_err.reshape(-1),
-        "foot_force": foot_force / body_weight,
-        "domain": domain.as_vector(),
     }
 
 

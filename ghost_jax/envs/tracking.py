@@ -47,7 +47,13 @@ from ghost_jax.envs.rewards import (
 )
 from ghost_jax.envs.state import EnvState, Observation, TrackingInfo
 from ghost_jax.eval.metrics import STEP_METRICS, step_metrics
-from ghost_jax.motion.library import CLIP_END_TOL, MotionLibrary, bin_edges, frame_at
+from ghost_jax.motion.library import (
+    CLIP_END_TOL,
+    MotionFrame,
+    MotionLibrary,
+    bin_edges,
+    frame_at,
+)
 from ghost_jax.robots.spec import RobotSpec
 
 
@@ -114,6 +120,37 @@ class TrackingEnv:
         """A new episode at reference ``clip``, time ``t`` seconds."""
         k_noise, k_domain, k_push, k_obs, k_info = jax.random.split(key, 5)
         ref = frame_at(self.lib, clip, t)
+        data, domain, robot = self.start_data(k_noise, k_domain, params, ref)
+        proprio = O.flatten_proprio(
+            O.proprio_terms(robot, self.default_joint_pos, jnp.zeros(self.num_joints))
+        )
+        info = TrackingInfo(
+            key=k_info,
+            clip=clip,
+            time=jnp.float32(t),
+            start_time=jnp.float32(t),
+            step=jnp.int32(0),
+            last_action=jnp.zeros(self.num_joints),
+            history=jnp.tile(proprio, (self.cfg.buffer_frames, 1)),
+            domain=domain,
+            next_push=self._push_interval(k_push, params),
+        )
+        rel = relative_reference(robot, ref, self.ids.anchor_index)
+        obs, history = self._observe(k_obs, params, info, robot, rel, jnp.zeros(2))
+        info = info.replace(history=history)
+        zero = jnp.float32(0.0)
+        return EnvState(
+            data=data, obs=obs, reward=zero, termination=zero, truncation=zero, done=zero,
+            final_critic_obs=obs.critic, info=info, metrics=self._zero_metrics(),
+            episode_return=zero, episode_length=zero, step_clip=clip, step_time=info.time,
+            constraints=jnp.zeros(len(CONSTRAINT_NAMES)),
+        )
+
+    def start_data(self, k_noise: jax.Array, k_domain: jax.Array, params: TrackingParams,
+                   ref: MotionFrame) -> tuple[mjx.Data, DomainSample, RobotKinematics]:
+        """The physics state of a reference state ``ref`` with reset noise, the episode's
+        domain sample, and the robot read from it (reference state initialisation, shared with
+        the skill env)."""
         p = params.task.reset
         kn = jax.random.split(k_noise, 6)
 
@@ -143,31 +180,7 @@ class TrackingEnv:
         model = self._model(domain)
         data = self.base_data.replace(qpos=qpos, qvel=qvel, ctrl=joint_pos)
         data = refresh_kinematics(model, data)
-        robot = robot_kinematics(self.ids, data)
-        proprio = O.flatten_proprio(
-            O.proprio_terms(robot, self.default_joint_pos, jnp.zeros(self.num_joints))
-        )
-        info = TrackingInfo(
-            key=k_info,
-            clip=clip,
-            time=jnp.float32(t),
-            start_time=jnp.float32(t),
-            step=jnp.int32(0),
-            last_action=jnp.zeros(self.num_joints),
-            history=jnp.tile(proprio, (self.cfg.buffer_frames, 1)),
-            domain=domain,
-            next_push=self._push_interval(k_push, params),
-        )
-        rel = relative_reference(robot, ref, self.ids.anchor_index)
-        obs, history = self._observe(k_obs, params, info, robot, rel, jnp.zeros(2))
-        info = info.replace(history=history)
-        zero = jnp.float32(0.0)
-        return EnvState(
-            data=data, obs=obs, reward=zero, termination=zero, truncation=zero, done=zero,
-            final_critic_obs=obs.critic, info=info, metrics=self._zero_metrics(),
-            episode_return=zero, episode_length=zero, step_clip=clip, step_time=info.time,
-            constraints=jnp.zeros(len(CONSTRAINT_NAMES)),
-        )
+        return data, domain, robot_kinematics(self.ids, data)
 
     # ------------------------------------------------------------------ step
     def step(self, state: EnvState, action: jax.Array, params: TrackingParams) -> EnvState:
@@ -175,16 +188,8 @@ class TrackingEnv:
         info = state.info
         action = jnp.clip(action, -self.cfg.action_clip, self.cfg.action_clip)
         key, k_push, k_obs, k_reset = jax.random.split(info.key, 4)
-        model = self._model(info.domain)
-        data, next_push = self._maybe_push(k_push, params, state.data, info.next_push)
-        ctrl = self.default_joint_pos + self.action_scale * action
-        data = physics_step(model, data, ctrl, self.substeps)
-        if self.cfg.refresh_kinematics:
-            data = refresh_kinematics(model, data)
-        is_nan = ~(jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel)))
-        # a NaN env continues from zeros until this step's auto-reset replaces it (Data.where
-        # leaves MJX-Warp's batch-wide contact pool alone)
-        data = data.where(is_nan, jax.tree.map(jnp.zeros_like, data))
+        data, ctrl, is_nan, next_push = self.advance(k_push, params, state.data, info.domain,
+                                                     info.next_push, action)
 
         # from the step count, not a running float32 sum (that drifts, and a clip could end a
         # control step late): the MuJoCo runner's rule
@@ -231,6 +236,27 @@ class TrackingEnv:
         )
         fresh = self.reset(k_reset, params)
         return self._auto_reset(stepped, fresh)
+
+    def advance(self, k_push: jax.Array, params: TrackingParams, data: mjx.Data,
+                domain: DomainSample, next_push: jax.Array, action: jax.Array
+                ) -> tuple[mjx.Data, jax.Array, jax.Array, jax.Array]:
+        """One control period of physics under the (clipped) ``action`` (J,): the push timer,
+        the PD targets held for the substeps, refreshed kinematics and the NaN guard.
+
+        Returns ``(data, ctrl (J,) PD targets, is_nan (), next_push ())``; a NaN state is zeroed
+        (the caller's auto-reset replaces it). Shared with the skill env.
+        """
+        model = self._model(domain)
+        data, next_push = self._maybe_push(k_push, params, data, next_push)
+        ctrl = self.default_joint_pos + self.action_scale * action
+        data = physics_step(model, data, ctrl, self.substeps)
+        if self.cfg.refresh_kinematics:
+            data = refresh_kinematics(model, data)
+        is_nan = ~(jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel)))
+        # a NaN env continues from zeros until this step's auto-reset replaces it (Data.where
+        # leaves MJX-Warp's batch-wide contact pool alone)
+        data = data.where(is_nan, jax.tree.map(jnp.zeros_like, data))
+        return data, ctrl, is_nan, next_push
 
     # --------------------------------------------------------------- helpers
     def _auto_reset(self, stepped: EnvState, fresh: EnvState) -> EnvState:
