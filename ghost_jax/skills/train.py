@@ -54,7 +54,11 @@ from ghost_jax.skills.features import (
     update_norm,
 )
 from ghost_jax.skills.gan import GanConfig
-from ghost_jax.skills.latent import epsilon_greedy_actions, stochastic_action_probs
+from ghost_jax.skills.latent import (
+    epsilon_greedy_actions,
+    sample_latents,
+    stochastic_action_probs,
+)
 from ghost_jax.skills.policy import SkillNetworkConfig, make_skill_actor_critic, with_latent
 from ghost_jax.skills.ppo import skill_sgd_step
 from ghost_jax.skills.update import (
@@ -275,7 +279,7 @@ def make_train(cfg: SkillTrainConfig, env: Any) -> SkillTrainer:
         adv, ret = compute_gae(traj.reward, traj.value, traj.next_value, traj.termination,
                                traj.soft_done, traj.truncation, hyper.ppo.gamma, hyper.ppo.lam)
         batch = make_ppo_batch(traj, adv, ret)
-        key, k_expert, k_sgd, k_store = jax.random.split(key, 4)
+        key, k_expert, k_sgd, k_store, k_div = jax.random.split(key, 5)
         x = side["x"].reshape(-1, width)
         z = side["z"].reshape(-1, d)
         feature_norm = update_norm(update_norm(state.feature_norm, x),
@@ -312,7 +316,10 @@ def make_train(cfg: SkillTrainConfig, env: Any) -> SkillTrainer:
             critic_norm = running_statistics.update(critic_norm, side["raw_critic"])
         new_state = SkillTrainState(ppo_state, actor_norm, critic_norm, feature_norm, lstate,
                                     cat_state, env_state, key, state.iteration + 1)
-        return new_state, iteration_metrics(side, sgd_metrics, traj, env.control_dt)
+        metrics = iteration_metrics(side, sgd_metrics, traj, env.control_dt)
+        metrics["skills/action_diversity"] = action_diversity(network, ppo_state.params,
+                                                              batch.obs[:disc_n], d, k_div)
+        return new_state, metrics
 
     def update(state: SkillTrainState, hyper: SkillHyper, env: Any):
         return jax.lax.scan(lambda s, _: iteration(s, hyper, env), state, None,
@@ -323,6 +330,17 @@ def make_train(cfg: SkillTrainConfig, env: Any) -> SkillTrainer:
         return jax.lax.scan(lambda s, _: update(s, hyper, env), state, None, length=num_updates)
 
     return SkillTrainer(cfg, network, init, update, train, policy, env_params)
+
+
+def action_diversity(network: ActorCritic, params: Any, obs_z: jax.Array, latent_size: int,
+                     key: jax.Array) -> jax.Array:
+    """Mean squared gap between the actor's means under each sample's z and a fresh z′ on the
+    same observations ``obs_z`` (B, O + d): how much the skills differ (0: z is ignored)."""
+    obs = obs_z[:, :-latent_size]
+    other = sample_latents(key, obs.shape[0], latent_size)
+    mu, _ = network.actor_apply(params, obs_z)
+    mu_other, _ = network.actor_apply(params, with_latent(obs, other))
+    return jnp.mean(jnp.square(mu - mu_other))
 
 
 def reward_smoothness(reward: jax.Array, done: jax.Array) -> jax.Array:
