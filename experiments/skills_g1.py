@@ -42,16 +42,22 @@ VARIANTS = {"ase_gan": ("gan", False), "ase_drail": ("drail", False),
             "ase_gan_cat": ("gan", True), "ase_drail_cat": ("drail", True)}
 LOCAL_SKILLS = dict(num_envs=4, rollout_steps=4, num_epochs=1, num_minibatches=1,
                     iterations_per_update=1, disc_batch=16, hidden=(32,), disc_hidden=(32, 32),
-                    encoder_hidden=(32,), replay=256, steps=48, checkpoint_every=1)
+                    encoder_hidden=(32,), replay=256, steps=48, checkpoint_every=1,
+                    episode_seconds=0.2)
 LOCAL_HLC = dict(num_envs=4, rollout_steps=2, num_epochs=1, num_minibatches=1,
                  iterations_per_update=1, hidden=(32,), steps=16, checkpoint_every=1)
 
 
 def tail_mean(run: Path, key: str, tail: int) -> float | None:
-    """Mean of ``key`` over the last ``tail`` rows of ``run/metrics.csv`` (None: not logged)."""
+    """Mean of ``key`` over the last ``tail`` rows of ``run/metrics.csv`` that measured it
+    (None: none did). ``episode/*`` figures count only in rows where some episode ended (the
+    loops log 0 for them otherwise)."""
     with (run / "metrics.csv").open(newline="") as f:
-        values = [float(r[key]) for r in csv.DictReader(f) if r.get(key) not in (None, "")]
-    values = [v for v in values[-tail:] if np.isfinite(v)]
+        rows = [r for r in csv.DictReader(f) if r.get(key) not in (None, "")]
+    if key.startswith("episode/"):
+        rows = [r for r in rows if float(r.get("episode/count") or 0) > 0]
+    values = [float(r[key]) for r in rows[-tail:]]
+    values = [v for v in values if np.isfinite(v)]
     return float(np.mean(values)) if values else None
 
 

@@ -39,6 +39,7 @@ class TrainSkills:
     replay: int = 200_000
     """Agent replay buffer of the discriminator (transitions)."""
     domain_randomization: bool = True
+    episode_seconds: float = 10.0
     steps: int = 100_000_000
     """Total environment steps (rounded up to whole updates)."""
     hyper: tuple[str, ...] = ()
@@ -97,7 +98,8 @@ def skill_run_config(cmd: TrainSkills) -> SkillRunConfig:
         update=SkillUpdateConfig(replay_capacity=cmd.replay), cat=cmd.cat,
         disc_batch=cmd.disc_batch)
     return SkillRunConfig(
-        train=train, env=TrackingConfig(domain_randomization=cmd.domain_randomization),
+        train=train, env=TrackingConfig(domain_randomization=cmd.domain_randomization,
+                           episode_seconds=cmd.episode_seconds),
         skill_env=SkillEnvConfig(latent_size=cmd.latent_size),
         hyper=settings.with_overrides(SkillHyper(), cmd.hyper), motions=cmd.motions,
         motion_fps=cmd.fps, seed=cmd.seed, total_steps=cmd.steps,
