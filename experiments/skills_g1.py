@@ -92,7 +92,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--num-envs", type=int, default=4096)
     parser.add_argument("--tail", type=int, default=5, help="updates averaged per figure")
     parser.add_argument("--local", action="store_true", help="CPU smoke size")
-    parser.add_argument("--resume", action="store_true")
+    parser.add_argument("--resume", action="store_true",
+                        help="continue the runs under --runs (fresh where there are none)")
+    parser.add_argument("--stages", nargs="+", default=["skills", "hlc"],
+                        choices=["skills", "hlc"],
+                        help="train these (a later call can train the HLCs on finished skills)")
     args = parser.parse_args(argv)
     motions = tuple(m for pattern in args.motions for m in (sorted(glob.glob(pattern))
                                                              or [pattern]))
@@ -110,13 +114,16 @@ def main(argv: Sequence[str] | None = None) -> int:
                              minutes=None if args.local else args.skill_minutes, **sizes)
         t0 = time.time()
         skill_cfg = skill_run_config(skills)
-        train_skills(skill_cfg, skills.out, resume=skills.resume)
+        if "skills" in args.stages:
+            train_skills(skill_cfg, skills.out, resume=skills.resume)
         t_skills = time.time() - t0
         hlc_sizes = LOCAL_HLC if args.local else dict(num_envs=args.num_envs, steps=10**12)
         hlc = TrainHlc(out=args.runs / name / "hlc_reach", skills=skills.out, task="reach",
                        cat=cat, resume=args.resume,
                        minutes=None if args.local else args.hlc_minutes, **hlc_sizes)
         t0 = time.time()
+        if "hlc" not in args.stages:
+            continue
         train_hlc(hlc_run_config(hlc), hlc.out, resume=hlc.resume)
         figures = variant_figures(skills.out, hlc.out, skill_cfg.env.control_dt, args.tail)
         record["variants"][name] = {"discriminator": disc, "cat": cat, **figures,
