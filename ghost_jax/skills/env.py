@@ -33,7 +33,7 @@ from ghost_jax.envs.physics import robot_kinematics as read_robot
 from ghost_jax.envs.state import Observation
 from ghost_jax.envs.tracking import TrackingEnv
 from ghost_jax.motion.library import frame_at
-from ghost_jax.skills.features import robot_skill_frame, skill_frame_size
+from ghost_jax.skills.features import expert_transitions, robot_skill_frame, skill_frame_size
 from ghost_jax.skills.latent import LatentState, init_latents, step_latents
 
 
@@ -161,8 +161,6 @@ class SkillEnv:
 
     def expert_transitions(self, key: jax.Array, num: int) -> jax.Array:
         """``num`` expert transitions (num, 2S) from the env's motion library."""
-        from ghost_jax.skills.features import expert_transitions
-
         return expert_transitions(self.lib, key, num, self.control_dt,
                                   self.tracking.default_joint_pos)
 
