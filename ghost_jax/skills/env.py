@@ -26,13 +26,13 @@ from flax import struct
 
 from ghost_jax import math as gmath
 from ghost_jax.envs import observations as O
-from ghost_jax.envs.config import TrackingParams
+from ghost_jax.envs.config import TrackingConfig, TrackingParams
 from ghost_jax.envs.obs_spec import ObsSpec, ObsTerm
 from ghost_jax.envs.physics import DomainSample, RobotKinematics, contact_summary, mjx
 from ghost_jax.envs.physics import robot_kinematics as read_robot
 from ghost_jax.envs.state import Observation
 from ghost_jax.envs.tracking import TrackingEnv
-from ghost_jax.motion.library import frame_at
+from ghost_jax.motion.library import MotionLibrary, frame_at
 from ghost_jax.skills.features import expert_transitions, robot_skill_frame, skill_frame_size
 from ghost_jax.skills.latent import LatentState, init_latents, step_latents
 
@@ -143,7 +143,7 @@ class SkillEnv:
         return self.tracking.action_size
 
     @property
-    def lib(self):
+    def lib(self) -> MotionLibrary:
         return self.tracking.lib
 
     @property
@@ -296,11 +296,11 @@ def make_skill_env(tracking: TrackingEnv, default_qpos: jax.Array, hand_site: in
 
 
 def build_skill_env(robot: str = "g1", motions: tuple[str, ...] = (),
-                    motion_fps: float | None = None, tracking_cfg=None,
+                    motion_fps: float | None = None,
+                    tracking_cfg: TrackingConfig | None = None,
                     cfg: SkillEnvConfig = SkillEnvConfig(), num_envs: int | None = None
                     ) -> SkillEnv:
     """The skill env of ``robot`` on ``motions`` (the built-in clips when empty)."""
-    from ghost_jax.envs.config import TrackingConfig
     from ghost_jax.envs.tracking import make_tracking_env
     from ghost_jax.motion.library import DEFAULT_FPS, build_library, load_clips
     from ghost_jax.robots import load_robot
