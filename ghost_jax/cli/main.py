@@ -27,7 +27,17 @@ import tyro
 # stdout silenced. It comes first so that no subcommand's import chain (brax, nets, student)
 # imports MJX loudly and stdout stays clean for --json output.
 import ghost_jax.envs.physics  # noqa: F401
-from ghost_jax.cli import audio, export, fld, motion, student, text2motion, text_eval, train
+from ghost_jax.cli import (
+    audio,
+    export,
+    fld,
+    motion,
+    skills,
+    student,
+    text2motion,
+    text_eval,
+    train,
+)
 from ghost_jax.motion.clip import MotionFormatError
 from ghost_jax.robots.spec import RobotSpecError
 from ghost_jax.runs import NonFiniteParams, UnusableCheckpoints
@@ -59,7 +69,9 @@ GROUPS = {
               "audio": (audio.TrainAudio, audio.run_train_audio),
               "text2motion": (text2motion.TrainText2Motion, text2motion.run_train_text2motion),
               "text-evaluator": (text_eval.TrainTextEvaluator,
-                                 text_eval.run_train_text_evaluator)},
+                                 text_eval.run_train_text_evaluator),
+              "skills": (skills.TrainSkills, skills.run_train_skills),
+              "hlc": (skills.TrainHlc, skills.run_train_hlc)},
     "student": {"eval": (student.EvalStudent, student.run_eval_student)},
     "fld": {"inspect": (fld.FLDInspect, fld.run_fld_inspect)},
 }
