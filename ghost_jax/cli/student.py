@@ -40,12 +40,14 @@ class TrainLatent:
 
 @dataclasses.dataclass(frozen=True)
 class TrainStudent:
-    """Distil a teacher run into a latent-conditioned student with DAgger (diffusion or MLP)."""
+    """Distil a teacher run into a latent-conditioned student with DAgger (diffusion or MLP);
+    the latents are a motion AE's or FLD's."""
 
     teacher: Path
     """Teacher run directory (its env and motions are used)."""
     latent: Path
-    """Latent run directory (``ghost-jax train latent``)."""
+    """Conditioning run directory: a latent run (``ghost-jax train latent``) or an FLD run
+    (``ghost-jax train fld``); its kind picks the encoder."""
     out: Path
     """Student run directory (config, checkpoints, metrics.csv, TensorBoard)."""
     student: Annotated[StudentConfig, tyro.conf.arg(name="")] = StudentConfig()
@@ -64,6 +66,9 @@ class TrainStudent:
     """Evaluate every clip in MJX after training (writes eval.json)."""
     noise_sweep: bool = False
     """After training, evaluate at latent noise 0, 0.1, ..., 0.5 (writes noise_sweep.json)."""
+    fld_fallback: int = 0
+    """FLD runs: k of the online fallback (keep the previous θ where a window's k-step dynamics
+    error is above 1.0); 0: none."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -107,7 +112,8 @@ def run_train_student(cmd: TrainStudent) -> int:
     cfg = loop.StudentRunConfig(
         student=cmd.student, teacher_run=str(cmd.teacher), latent_run=str(cmd.latent),
         motions=cmd.motions, motion_fps=cmd.fps, seed=cmd.seed, total_steps=cmd.steps,
-        checkpoint_every=cmd.checkpoint_every, max_minutes=cmd.minutes)
+        checkpoint_every=cmd.checkpoint_every, max_minutes=cmd.minutes,
+        fld_fallback=cmd.fld_fallback)
     loop.train_student(cfg, cmd.out, resume=cmd.resume)
     print(f"run directory: {cmd.out} (config.json, checkpoints/, metrics.csv, tb/)")
     if cmd.evaluate or cmd.noise_sweep:

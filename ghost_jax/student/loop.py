@@ -13,9 +13,11 @@ one it was trained on; its motions unless ``motions`` is given), with a proprio 
 Runs from before ``StudentConfig.history`` and proprio normalisation load as they were
 trained: their config reads the teacher's history and ``normalize_proprio=False``, and a
 checkpoint without statistics gets the identity (mean 0, std 1). Latents are encoded
-once per library with the latent run's autoencoder, so a student can be trained or evaluated
-on clips the autoencoder never saw, as long as the feature layout (joints, tracked bodies,
-frame rate) is the same. Parameters that turn non-finite stop the run without being saved.
+once per library with the conditioning run's encoder (the motion AE of a latent run, or the FLD
+encoder of an FLD run, with the online fallback where ``fld_fallback`` > 0: picked by the run's
+kind, ``conditioning.run_latents``), so a student can be trained or evaluated on clips the
+encoder never saw, as long as the feature layout (joints, tracked bodies, frame rate) is the
+same. Parameters that turn non-finite stop the run without being saved.
 """
 
 from __future__ import annotations
@@ -28,8 +30,12 @@ from pathlib import Path
 import jax
 import orbax.checkpoint as ocp
 
-from ghost_jax.conditioning.latent_run import check_latent_fits, load_latent_run
-from ghost_jax.conditioning.motion_ae import encode_library
+from ghost_jax.conditioning.run_latents import (
+    ConditioningRunError,
+    check_run_fits,
+    conditioning_config,
+    library_latents,
+)
 from ghost_jax.envs.tracking import TrackingEnv
 from ghost_jax.run_log import RunLog
 from ghost_jax.runs import (
@@ -63,7 +69,8 @@ class StudentRunConfig:
 
     Attributes:
       student: the DAgger settings (network, rollout, β schedule, latent noise).
-      teacher_run, latent_run: run directories of the teacher and of the motion AE.
+      teacher_run, latent_run: run directories of the teacher and of the conditioning: a
+        motion-AE latent run or an FLD run (``conditioning.run_latents``, by its kind).
       motions: motion files to train on; empty: the teacher run's motions.
       motion_fps: frame rate of ``motions`` files that carry none.
       total_steps: environment steps (rounded up to whole updates).
@@ -71,6 +78,7 @@ class StudentRunConfig:
       max_minutes: wall-clock budget of this call (checkpoint, then stop).
       teacher_iteration: the teacher checkpoint's iteration this run distils from (recorded
         by its first call; a later call or an export says so when the teacher moved on).
+      fld_fallback: k of the FLD online fallback in the latents (0: none; FLD runs only).
     """
 
     student: StudentConfig
@@ -84,6 +92,7 @@ class StudentRunConfig:
     keep: int = 3
     max_minutes: float | None = None
     teacher_iteration: int | None = None
+    fld_fallback: int = 0
 
     @property
     def steps_per_iteration(self) -> int:
@@ -118,7 +127,7 @@ def check_config(cfg: StudentRunConfig) -> None:
         raise ValueError(f"student kind {s.kind!r}: expected diffusion or mlp")
     check_positive(steps=cfg.total_steps, checkpoint_every=cfg.checkpoint_every, keep=cfg.keep,
                    iterations_per_update=s.iterations_per_update)
-    check_positive(allow_zero=True, minutes=cfg.max_minutes)
+    check_positive(allow_zero=True, minutes=cfg.max_minutes, fld_fallback=cfg.fld_fallback)
     samples = s.num_envs * s.rollout_steps
     if min(s.num_envs, s.rollout_steps, s.num_minibatches, s.num_epochs, s.history) < 1:
         raise ValueError("num_envs, rollout_steps, num_epochs, num_minibatches and history "
@@ -170,11 +179,11 @@ def student_env(
 ) -> tuple[TrackingEnv, jax.Array]:
     """The env (teacher run's task with a proprio buffer of at least the student's history;
     ``motions`` or the run's or the teacher's clips) and its latents (N_frames, L), after
-    checking that the latent run fits its feature layout."""
-    latent_cfg = expect_kind(Path(cfg.latent_run), "latent")
+    checking that the conditioning run fits its feature layout."""
+    latent_cfg = conditioning_config(Path(cfg.latent_run))
     if latent_cfg["robot"] != teacher_cfg.robot:
-        raise ValueError(f"{cfg.latent_run}: latent run for robot {latent_cfg['robot']!r}, "
-                         f"the teacher run is for {teacher_cfg.robot!r}")
+        raise ConditioningRunError(f"{cfg.latent_run}: a run for robot {latent_cfg['robot']!r}, "
+                                   f"the teacher run is for {teacher_cfg.robot!r}")
     if not motions:
         motions, fps = cfg.motions, cfg.motion_fps
     elif fps is None:  # other files at the rate this run's (or its teacher's) were read at
@@ -186,11 +195,11 @@ def student_env(
         env = build_env(dataclasses.replace(teacher_cfg, motion_fps=fps), motions, batch)
     else:
         env = build_env(teacher_cfg, num_envs=batch)
-    check_latent_fits(latent_cfg, env.lib, cfg.latent_run)
+    check_run_fits(latent_cfg, env.lib, teacher_cfg.robot, cfg.latent_run)
     if tuple(latent_cfg["clips"]) != env.lib.clip_names:
-        log("note: the motion AE was trained on other clips; encoding this env's clips with it")
-    ae, ae_params = load_latent_run(Path(cfg.latent_run))
-    return env, encode_library(ae, ae_params, env.lib)
+        log("note: the conditioning run was trained on other clips; encoding this env's clips "
+            "with it")
+    return env, library_latents(Path(cfg.latent_run), env.lib, cfg.fld_fallback)
 
 
 def _saved(state: StudentState) -> dict:
