@@ -1,10 +1,11 @@
-"""``ghost-jax train fld ...`` and ``ghost-jax fld inspect RUN --motion CLIP --out plot.png``."""
+"""``ghost-jax train fld ...``, ``ghost-jax fld inspect RUN --motion CLIP --out plot.png`` and
+``ghost-jax fld sample RUN --sampler gmm --out DIR``."""
 
 from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
 import tyro
 
@@ -58,6 +59,29 @@ class FLDInspect:
     """Frame rate of a motion file that carries none."""
 
 
+@dataclasses.dataclass(frozen=True)
+class FLDSample:
+    """Draw latent parameters θ from a skill sampler over an FLD run's dataset θ and decode
+    each into a reference clip (canonical npz, loads like any other clip; root height from the
+    ground pass): motion for a teacher to track."""
+
+    run_dir: Annotated[Path, tyro.conf.Positional]
+    out: Path
+    """Folder to write fld_<sampler>_<i>.npz and samples.json (θ and phase of each clip) into."""
+    sampler: Literal["offline", "uniform", "gmm"] = "gmm"
+    """offline: dataset θ; uniform: U[min, max]; gmm: a GMM fitted to the dataset θ."""
+    num: int = 8
+    """Clips to write."""
+    seconds: float = 4.0
+    """Length of each clip."""
+    components: int = 8
+    """GMM components (gmm)."""
+    widen: int = 0
+    """Curriculum expansions applied before drawing (uniform range or GMM variances x1.25 each,
+    at most 5)."""
+    seed: int = 0
+
+
 def run_train_fld(cmd: TrainFLD) -> int:
     from ghost_jax.conditioning.fld.run import FLDRunConfig, train_fld
     from ghost_jax.conditioning.fld.train import FLDTrainConfig
@@ -88,4 +112,30 @@ def run_fld_inspect(cmd: FLDInspect) -> int:
     mean_f = latents["f"].mean(0)
     print(f"{path}: {latents['time'].shape[0]} windows; mean frequency per channel (Hz): "
           + " ".join(f"{v:.2f}" for v in mean_f))
+    return 0
+
+
+def run_fld_sample(cmd: FLDSample) -> int:
+    import json
+
+    from ghost_jax.conditioning.fld.sample_motion import sample_motions
+    from ghost_jax.motion.formats import save_canonical
+    from ghost_jax.robots import load_robot
+    from ghost_jax.runs import read_run_config
+
+    spec = load_robot(read_run_config(cmd.run_dir)["robot"])
+    drawn = sample_motions(cmd.run_dir, cmd.sampler, cmd.num, cmd.seconds, cmd.seed,
+                           cmd.components, cmd.widen)
+    cmd.out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for clip, theta, phase in zip(drawn.clips, drawn.theta, drawn.phase, strict=True):
+        path = save_canonical(clip, cmd.out / f"{clip.name}.npz", spec)
+        rows.append({"file": path.name, "theta": theta.tolist(), "phase": phase.tolist()})
+    manifest = {"run": str(Path(cmd.run_dir).resolve()), "sampler": cmd.sampler,
+                "seconds": cmd.seconds, "fps": drawn.clips[0].fps, "seed": cmd.seed,
+                "widen": cmd.widen, "clips": rows}
+    (cmd.out / "samples.json").write_text(json.dumps(manifest, indent=1))
+    f = drawn.theta[:, : drawn.theta.shape[1] // 3]
+    print(f"{len(rows)} clips of {cmd.seconds:g} s in {cmd.out} (samples.json); mean frequency "
+          f"per channel (Hz): " + " ".join(f"{v:.2f}" for v in f.mean(0)))
     return 0

@@ -9,7 +9,9 @@ An FLD run directory holds
 * ``metrics.csv`` and ``tb/`` (``run_log.RunLog``): ``loss`` per update (the mean over its
   gradient steps), ``iteration`` (= gradient steps), ``env_steps`` (= sequences seen);
 * ``theta.npz``: θ = (f, a, b) (M', 3C) of the training windows (every ``theta_stride``-th),
-  with its ``min``, ``max``, ``mean``, ``std``: what the samplers and the FLD encoder use.
+  with its ``min``, ``max``, ``mean``, ``std``: what the samplers and the FLD encoder use; and
+  ``phase`` (M', C), each window's phase (cycles, at its middle frame), which ``fld sample``
+  reads the channels' relative phases from (runs from before it have none).
 
 Clips shorter than H + N - 1 frames at the control rate are wrapped (``motion.preprocess``,
 5 copies) before the library is built, and named in ``wrapped``.
@@ -189,8 +191,8 @@ def train_fld(cfg: FLDRunConfig, run_dir: Path, resume: bool = False, log: Log =
 
 def dataset_theta(model: PAE, params: FLDParams, windows: jax.Array, batch: int = 4096
                   ) -> np.ndarray:
-    """(M, 3C) θ = (f, a, b) of standardised windows (M, H, D), in batches."""
-    encode = jax.jit(lambda x: jnp.concatenate(model.parameters(params.net, x)[:3], axis=-1))
+    """(M, 4C) θ = (f, a, b) and the phase of standardised windows (M, H, D), in batches."""
+    encode = jax.jit(lambda x: jnp.concatenate(model.parameters(params.net, x), axis=-1))
     return np.concatenate([np.asarray(encode(windows[i : i + batch]))
                            for i in range(0, windows.shape[0], batch)])
 
@@ -198,9 +200,10 @@ def dataset_theta(model: PAE, params: FLDParams, windows: jax.Array, batch: int 
 def write_theta(model: PAE, params: FLDParams, data: FLDData, path: Path, stride: int) -> None:
     first = np.asarray(data.starts)[::stride]
     windows = data.features[first[:, None] + np.arange(model.window)[None, :]]
-    theta = dataset_theta(model, params, windows)
+    both = dataset_theta(model, params, windows)
+    theta, phase = both[:, : 3 * model.channels], both[:, 3 * model.channels :]
     np.savez(path, theta=theta, min=theta.min(0), max=theta.max(0), mean=theta.mean(0),
-             std=theta.std(0))
+             std=theta.std(0), phase=phase)
 
 
 def load_fld_run(run_dir: Path) -> tuple[PAE, FLDParams, dict]:
@@ -221,7 +224,8 @@ def load_fld_run(run_dir: Path) -> tuple[PAE, FLDParams, dict]:
 
 
 def load_theta(run_dir: Path) -> dict[str, np.ndarray]:
-    """``theta.npz`` of an FLD run: ``theta`` (M, 3C), ``min``, ``max``, ``mean``, ``std``."""
+    """``theta.npz`` of an FLD run: ``theta`` (M, 3C), ``min``, ``max``, ``mean``, ``std``
+    (3C,), and ``phase`` (M, C) where the run wrote it."""
     path = Path(run_dir) / THETA_FILE
     if not path.is_file():
         raise FileNotFoundError(f"{run_dir}: no {THETA_FILE} (the FLD run did not finish)")
