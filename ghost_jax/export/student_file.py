@@ -13,7 +13,11 @@ spec) plus
   ``student/proprio_norm/mean``, ``.../std`` (H·P,) (``numpy_student.student_params``; a file
   without them, from before proprio normalisation, is played with the identity, as trained);
 * ``encoder/net/...``, ``encoder/stats/mean``, ``encoder/stats/std``: the whole MotionAE
-  (encoder, decoder and its (F,) feature standardisation).
+  (encoder, decoder and its (F,) feature standardisation); or, for a student conditioned on
+  FLD (``encoder.kind == "fld"``: ``PAE`` fields, ``latent_dim`` 5C, ``fps`` and the online
+  fallback's ``fallback_steps`` / ``fallback_threshold``), the FLD network, its (D,) feature
+  standardisation and ``encoder/theta/mean``, ``encoder/theta/std`` (3C,)
+  (``numpy_fld.NumpyFLD``).
 
 A controller for it: keep the newest H proprio frames (H may exceed the teacher's history:
 ``StudentFile.tracking_config()`` is the teacher's env config with a buffer that long), encode
@@ -35,6 +39,7 @@ from typing import Any
 
 import numpy as np
 
+from ghost_jax.export.numpy_fld import NumpyFLD
 from ghost_jax.export.numpy_policy import ACTIVATIONS, mlp, unflatten
 from ghost_jax.export.numpy_student import NumpyStudent, StudentArch, build_student, student_params
 from ghost_jax.export.policy_file import (
@@ -51,6 +56,8 @@ KIND = "student"
 ENCODER = "encoder"
 SECTION_KEYS = ("arch", "encoder", "proprio", "latent_dim")
 ENCODER_KEYS = ("num_features", "window", "latent_dim", "hidden", "activation", "fps")
+FLD_KEYS = ("num_features", "window", "channels", "hidden", "dt", "latent_dim", "fps",
+            "fallback_steps", "fallback_threshold")
 
 
 @dataclasses.dataclass(frozen=True, eq=False, kw_only=True)
@@ -98,8 +105,20 @@ class StudentFile(PolicyFile):
         normalising the proprio with the stored statistics."""
         return build_student(self.arch, self.student_params)
 
+    @property
+    def encoder_kind(self) -> str:
+        """``"motion_ae"`` or ``"fld"``."""
+        return str(self.encoder.get("kind", "motion_ae"))
+
+    def fld(self) -> NumpyFLD:
+        """The NumPy FLD encoder of an FLD-conditioned student."""
+        return NumpyFLD(self.encoder, self.encoder_params)
+
     def encode_windows(self, windows: np.ndarray) -> np.ndarray:
-        """Raw feature windows (..., W, F) -> latents (..., L): the AE's posterior mean."""
+        """Raw feature windows (..., W, F) -> latents (..., L): the AE's posterior mean, or the
+        FLD latent of each window (no fallback: that needs the frames after it)."""
+        if self.encoder_kind == "fld":
+            return self.fld().latent(*self.fld().parameters(windows))
         enc, p = self.encoder, unflatten(self.encoder_params, "net/encoder")["params"]
         x = (np.asarray(windows, np.float32) - self.encoder_params["stats/mean"]) \
             / self.encoder_params["stats/std"]
@@ -113,29 +132,51 @@ def policy_kind(pf: PolicyFile) -> str:
     return KIND if isinstance(pf, StudentFile) else "teacher"
 
 
+def encoder_section(encoder: Any, params: Any, fps: float, fallback_steps: int = 0
+                    ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """``(meta, flat params)`` of a ``MotionAE`` or an ``FLDEncoder`` and its params."""
+    if getattr(encoder, "name", None) == "fld":
+        from ghost_jax.conditioning.fld.encoder import FALLBACK_THRESHOLD
+
+        meta = {"kind": "fld", **dataclasses.asdict(encoder.model),
+                "hidden": list(encoder.model.hidden), "latent_dim": encoder.latent_dim,
+                "fps": float(fps), "fallback_steps": int(fallback_steps),
+                "fallback_threshold": FALLBACK_THRESHOLD}
+        return meta, flatten_params({
+            "net": params.fld.net, "stats": {"mean": params.fld.stats.mean,
+                                             "std": params.fld.stats.std},
+            "theta": {"mean": params.theta_mean, "std": params.theta_std}})
+    if fallback_steps:
+        raise ValueError("the online fallback needs an FLD encoder, not a motion AE")
+    meta = {**dataclasses.asdict(encoder), "hidden": list(encoder.hidden), "fps": float(fps)}
+    return meta, flatten_params({"net": params.net, "stats": {
+        "mean": params.stats.mean, "std": params.stats.std}})
+
+
 def build_student_file(teacher: PolicyFile, arch: StudentArch, variables: Any, ae: Any,
                        ae_params: Any, fps: float, source: dict[str, Any] | None = None, *,
-                       history: int, proprio_norm: Any = None) -> StudentFile:
+                       history: int, proprio_norm: Any = None,
+                       fallback_steps: int = 0) -> StudentFile:
     """A ``StudentFile`` from the teacher's ``PolicyFile`` and the JAX student and MotionAE.
 
     Args:
       teacher: the teacher policy file (robot, env config, one proprio frame's layout).
       arch: the student's architecture; variables: its flax variables ``{"params": ...}``.
-      ae, ae_params: the ``MotionAE`` and its ``MotionAEParams`` (net and feature stats).
+      ae, ae_params: the ``MotionAE`` and its ``MotionAEParams`` (net and feature stats), or
+        an ``FLDEncoder`` and its ``FLDEncoderParams``.
       fps: frame rate of the library the AE encodes (the control rate).
       source: the student's provenance (the teacher's is kept under ``"teacher"``).
       history: H, the proprio frames the student reads (``StudentConfig.history``).
       proprio_norm: the student's proprio running statistics (``mean``, ``std`` (H·P,));
         None: the identity (none written).
+      fallback_steps: the FLD online fallback's k the student's latents were made with.
     """
     from ghost_jax.envs.observations import PROPRIO_TERMS, proprio_sizes
 
     if history < 1:
         raise ValueError(f"proprio history {history}: expected >= 1 frame")
     sizes = proprio_sizes(teacher.action_size)
-    encoder = {**dataclasses.asdict(ae), "hidden": list(ae.hidden), "fps": float(fps)}
-    flat_ae = flatten_params({"net": ae_params.net, "stats": {
-        "mean": ae_params.stats.mean, "std": ae_params.stats.std}})
+    encoder, flat_ae = encoder_section(ae, ae_params, fps, fallback_steps)
     base = {f.name: getattr(teacher, f.name) for f in dataclasses.fields(PolicyFile)}
     base["source"] = {"created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), **(source or {}),
                       "teacher": teacher.source}
@@ -178,7 +219,8 @@ def read_policy(path: str | os.PathLike) -> PolicyFile:
     section = meta.get(KIND)
     if not isinstance(section, dict) or any(k not in section for k in SECTION_KEYS):
         raise fail(f"student section lacks {[k for k in SECTION_KEYS if k not in (section or {})]}")
-    missing = [k for k in ENCODER_KEYS if k not in section["encoder"]]
+    keys = FLD_KEYS if section["encoder"].get("kind") == "fld" else ENCODER_KEYS
+    missing = [k for k in keys if k not in section["encoder"]]
     if missing:
         raise fail(f"student encoder metadata lacks {missing}")
     lead = f"{ENCODER}/"
@@ -235,6 +277,15 @@ def library_latents(sf: StudentFile, lib: Any) -> np.ndarray:
     if not np.isclose(float(lib.fps), float(enc["fps"])):
         raise ValueError(f"the student's encoder runs at {enc['fps']} fps, the motions at "
                          f"{lib.fps}")
+    if sf.encoder_kind == "fld":
+        from ghost_jax.conditioning.fld.features import fld_features
+
+        features = np.asarray(fld_features(lib))
+        if features.shape[-1] != int(enc["num_features"]):
+            raise ValueError(f"the motions give {features.shape[-1]} FLD features per frame, "
+                             f"the encoder was trained on {enc['num_features']}")
+        return sf.fld().library_latents(features, np.asarray(lib.clip_start),
+                                        np.asarray(lib.clip_length))
     windows = np.asarray(library_windows(lib, int(enc["window"])))
     if windows.shape[-1] != int(enc["num_features"]):
         raise ValueError(f"the motions give {windows.shape[-1]} features per frame, the "
@@ -243,13 +294,18 @@ def library_latents(sf: StudentFile, lib: Any) -> np.ndarray:
 
 
 def export_student(run_dir: str | os.PathLike, out_path: str | os.PathLike) -> StudentFile:
-    """Export a student run's newest checkpoint (and its teacher and MotionAE) to one file."""
+    """Export a student run's newest checkpoint (and its teacher and its MotionAE or FLD
+    encoder) to one file."""
+    from ghost_jax.conditioning.fld.encoder import encoder_from_run
     from ghost_jax.conditioning.latent_run import load_latent_run
+    from ghost_jax.runs import read_run_config, run_kind
     from ghost_jax.student.loop import check_teacher_iteration, load_student_run
 
     run_dir = Path(run_dir)
     run = load_student_run(run_dir, log=lambda _: None)
-    ae, ae_params = load_latent_run(Path(run.cfg.latent_run))
+    latent_run = Path(run.cfg.latent_run)
+    fld = run_kind(read_run_config(latent_run)) == "fld"
+    ae, ae_params = (encoder_from_run if fld else load_latent_run)(latent_run)
     out_path = Path(out_path)
     teacher = policy_file_from_run(run.cfg.teacher_run)
     check_teacher_iteration(run.cfg, int(teacher.source["iteration"]),
@@ -263,7 +319,7 @@ def export_student(run_dir: str | os.PathLike, out_path: str | os.PathLike) -> S
                              else teacher.source.get("motion_fps"))}
     sf = build_student_file(teacher, arch, run.params, ae, ae_params, float(run.env.lib.fps),
                             source, history=run.cfg.student.history,
-                            proprio_norm=run.proprio_norm)
+                            proprio_norm=run.proprio_norm, fallback_steps=run.cfg.fld_fallback)
     save_student_file(sf, out_path)
     return dataclasses.replace(sf, path=out_path)
 
