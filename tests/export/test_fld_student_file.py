@@ -119,3 +119,17 @@ def test_mujoco_playback_of_an_fld_student(parts):
     result = evaluate_mujoco(path, lib, max_steps=5)
     assert result["kind"] == "student"
     assert all(np.isfinite(v) for v in result["overall"].values())
+
+
+@pytest.mark.parametrize("kernel", [3, 4])
+def test_conv_same_matches_flax(kernel):
+    import flax.linen as nn
+
+    from ghost_jax.export.numpy_fld import conv_same
+
+    conv = nn.Conv(3, kernel_size=(kernel,), padding="SAME")
+    x = np.random.default_rng(kernel).normal(size=(2, 7, 5)).astype(np.float32)
+    variables = conv.init(jax.random.PRNGKey(0), x)
+    p = variables["params"]
+    np.testing.assert_allclose(conv_same(x, np.asarray(p["kernel"]), np.asarray(p["bias"])),
+                               conv.apply(variables, x), atol=1e-5)

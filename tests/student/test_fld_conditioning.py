@@ -41,8 +41,8 @@ def runs(tmp_path_factory, tiny_teacher_run):
                            steps_per_update=2)
     train_fld(FLDRunConfig(window=7, channels=2, hidden=(4,), train=train,
                            motions=tiny_teacher_run.motions), root / "fld", log=lambda _: None)
-    cfg = loop.StudentRunConfig(student=StudentConfig(num_envs=2), teacher_run=str(root / "teacher"),
-                                latent_run=str(root / "fld"))
+    cfg = loop.StudentRunConfig(student=StudentConfig(num_envs=2),
+                                teacher_run=str(root / "teacher"), latent_run=str(root / "fld"))
     return root, cfg, tiny_teacher_run
 
 
