@@ -45,7 +45,8 @@ FLD=runs/fld_deepmimic
 for stage in "${STAGES[@]}"; do
   case "$stage" in
     teacher)
-      MOTIONS="$CLIPS/*.npz" NAME="$TEACHER_NAME" bash experiments/gpu_teacher.sh ;;
+      # FPS= : the npz clips' own rates (gpu_teacher.sh's --fps 60 would override them)
+      MOTIONS="$CLIPS/*.npz" NAME="$TEACHER_NAME" FPS= bash experiments/gpu_teacher.sh ;;
     fld)
       resume=(); [ -d "$FLD/checkpoints" ] && resume=(--resume)
       # shellcheck disable=SC2086  # FLD_FLAGS is word-split on purpose
@@ -57,7 +58,8 @@ for stage in "${STAGES[@]}"; do
       rm -rf runs/fld_samples
       gj fld sample "$FLD" --sampler "$SAMPLER" --num "${SAMPLES:-20}" \
         --seconds "${CLIP_SECONDS:-6}" --out runs/fld_samples | tail -2
-      MOTIONS="runs/fld_samples/*.npz" NAME="teacher_fld_$SAMPLER" bash experiments/gpu_teacher.sh ;;
+      MOTIONS="runs/fld_samples/*.npz" NAME="teacher_fld_$SAMPLER" FPS= \
+        bash experiments/gpu_teacher.sh ;;
     student)
       teacher="runs/$TEACHER_NAME"
       [ -d "$teacher/checkpoints" ] || tar xzf ".data/${TEACHER_NAME}_run.tgz" \

@@ -7,6 +7,8 @@
 #   SPLIT    a shipped split (ghost_jax/data/splits/NAME.json, e.g. g1_moves): train on its
 #            training clips under .data/NAME/ (instead of MOTIONS) and evaluate the held-out
 #            ones in MJX after training (${NAME}_heldout.json, and "heldout" in $NAME.json)
+#   FPS      --fps, the rate of clip files that carry none (default 60, the g1_moves CSVs);
+#            FPS= (empty): no --fps, for npz clips whose own rate must stand (--fps overrides it)
 #   NETWORK  mlp | moe | dmoe;  NAME  the run and its record (default teacher_single_clip)
 #   MINUTES  the training budget, compile included;  NUM_ENVS, ITERS_PER_UPDATE
 #   EVAL_EVERY  updates between MJX evaluations of every clip (the success-vs-time curve)
@@ -36,7 +38,9 @@ if [ "$NAME" = teacher_single_clip ]; then S2S=sim2sim ARCHIVE=teacher_run.tgz
 else S2S="${NAME}_sim2sim" ARCHIVE="${NAME}_run.tgz"; fi
 nvidia-smi -L 2>/dev/null
 RUN="runs/$NAME"
-cmd=(python3 -m ghost_jax.cli.main train teacher --out "$RUN" --motions "${MOTIONS[@]}" --fps 60
+FPS="${FPS-60}" FPS_FLAG=()
+[ -n "$FPS" ] && FPS_FLAG=(--fps "$FPS")
+cmd=(python3 -m ghost_jax.cli.main train teacher --out "$RUN" --motions "${MOTIONS[@]}" "${FPS_FLAG[@]}"
      --network "${NETWORK:-dmoe}" --num-envs "${NUM_ENVS:-4096}" --steps 2000000000 --minutes "$MINUTES"
      --iterations-per-update "${ITERS_PER_UPDATE:-10}" --checkpoint-every 10
      --eval-every "${EVAL_EVERY:-10}")
