@@ -23,10 +23,13 @@
 # across calls: the teachers as gpu_teacher.sh does (.data/${NAME}_run.tgz), the FLD, sample
 # and student runs from .data/fld_runs.tgz, which each call returns as $OUT/fld_runs.tgz.
 # Writes $OUT/fld_gpu.json (what each stage gave). CLIPS: another clip folder (the smoke run).
-# LOCAL=1: a smoke run here (CPU), e.g.
-#   LOCAL=1 CLIPS=/tmp/two_clips NUM_ENVS=4 MINUTES=1 FLD_STEPS=20 SAMPLES=2 CLIP_SECONDS=1 \
-#     STUDENT_MINUTES=0.5 STAGES="fld teacher sample student" OUT=/tmp/fld_out \
-#     bash experiments/gpu_fld.sh
+# LOCAL=1: a smoke run here (CPU), as it was verified (two clips, tiny networks):
+#   LOCAL=1 CLIPS=/tmp/two_clips NUM_ENVS=4 MINUTES=1 ITERS_PER_UPDATE=1 EVAL_EVERY=0 SIM2SIM=0 \
+#     TEACHER_FLAGS="--network mlp --hidden 32 --rollout-steps 4 --num-epochs 1" FLD_STEPS=4 \
+#     FLD_FLAGS="--window 9 --channels 2 --hidden 4 --horizon 3 --horizon-samples 2 \
+#       --batch-size 4 --steps-per-update 2" SAMPLES=2 CLIP_SECONDS=1 STUDENT_MINUTES=0.5 \
+#     STUDENT_FLAGS="--rollout-steps 2 --width 32 --depth 1 --num-minibatches 2 --num-epochs 1" \
+#     STAGES="fld teacher sample student" OUT=/tmp/fld_out bash experiments/gpu_fld.sh
 set -uo pipefail
 source experiments/device_setup.sh  # LOCAL=1: a smoke run here (CPU, installed venv)
 OUT="${OUT:-$PWD/experiments/results}"
