@@ -7,8 +7,8 @@
 #   SPLIT    a shipped split (ghost_jax/data/splits/NAME.json, e.g. g1_moves): train on its
 #            training clips under .data/NAME/ (instead of MOTIONS) and evaluate the held-out
 #            ones in MJX after training (${NAME}_heldout.json, and "heldout" in $NAME.json)
-#   FPS      --fps, the rate of clip files that carry none (default 60, the g1_moves CSVs);
-#            FPS= (empty): no --fps, for npz clips whose own rate must stand (--fps overrides it)
+#   FPS      --fps, the rate of clip files that carry none (default 60, the g1_moves CSVs; a
+#            clip with its own rate, e.g. a retargeted npz, keeps it); FPS= (empty): no --fps
 #   NETWORK  mlp | moe | dmoe;  NAME  the run and its record (default teacher_single_clip)
 #   MINUTES  the training budget, compile included;  NUM_ENVS, ITERS_PER_UPDATE
 #   EVAL_EVERY  updates between MJX evaluations of every clip (the success-vs-time curve)

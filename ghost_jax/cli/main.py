@@ -73,7 +73,8 @@ GROUPS = {
               "skills": (skills.TrainSkills, skills.run_train_skills),
               "hlc": (skills.TrainHlc, skills.run_train_hlc)},
     "student": {"eval": (student.EvalStudent, student.run_eval_student)},
-    "fld": {"inspect": (fld.FLDInspect, fld.run_fld_inspect)},
+    "fld": {"inspect": (fld.FLDInspect, fld.run_fld_inspect),
+            "sample": (fld.FLDSample, fld.run_fld_sample)},
 }
 
 
