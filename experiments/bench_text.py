@@ -67,6 +67,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument("--student", type=Path, default=None,
                    help="student.npz for the first action (default: a random default student)")
     p.add_argument("--guidance", type=float, default=2.5)
+    p.add_argument("--sample-steps", type=int, default=None,
+                   help="DDIM steps of the generator (default: the run's)")
     p.add_argument("--pipeline-out", type=Path, default=None)
     return p.parse_args(argv)
 
@@ -117,7 +119,8 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         from experiments.bench_text_pipeline import bench_pipeline, write_pipeline
 
         pipeline = bench_pipeline(enc, args.t2m_run, args.prompt, args.calls, args.warmup,
-                                  args.student, args.guidance)
+                                  args.student, args.guidance,
+                                  sample_steps=args.sample_steps)
         write_pipeline(report, pipeline, args.pipeline_out or PIPELINE_OUT)
         report["pipeline"] = pipeline
     report["traces"] = enc.traces

@@ -1,22 +1,29 @@
 """Text -> first action latency: tokenise, encode (MiniLM), generate the first latent window
-(DDIM with classifier-free guidance, ``text2motion.sample.sample_window``), and the student's
-first action on the first generated latent (``NumpyStudent.act``), batch 1 on the CPU.
+(guided DDIM, ``text2motion.pipeline.FirstWindow``), and the student's first action on the
+first generated latent (``NumpyStudent.act``), batch 1 on the CPU.
 
-Rows (median wall of ``--calls`` calls after ``--warmup``; p10/p90/mean kept):
+``FirstWindow`` compiles at load (its ``compile_s`` is recorded as ``pipeline_load_s``) every
+program a prompt of up to 32 tokens takes, so the first prompt after load runs compiled code;
+that first call is timed on its own (``first_call_after_load_ms``) and is not in the rows.
+
+Rows (median wall of the timed calls after ``--warmup`` untimed ones; p10/p90/mean kept):
 
 * ``tokenize``: ``encoder.tokenizer([prompt])``;
 * ``encode``: the jitted MiniLM forward + pooling on those ids (host NumPy in and out);
-* ``generate``: the first window of ``generate_latents`` (a fresh key each call: the prompt's
-  first window of ``window`` latents from noise, ``sample_steps`` DDIM steps, each two denoiser
-  passes for guidance), destandardised;
+* ``generate``: ``FirstWindow.from_embedding``: the prompt's first window of ``window`` latents
+  from noise (a fresh key each call), ``sample_steps`` DDIM steps, each one denoiser call on
+  the doubled batch (conditional and null text: classifier-free guidance), destandardised;
 * ``first_action``: the student's action on latent 0 of that window and a proprio vector;
-* ``text_to_first_action``: all four chained, the embedding cache bypassed (``_encode``).
+* ``text_to_first_action``: tokenise, then MiniLM and the sampler as one compiled program
+  (``FirstWindow.window``, the embedding cache bypassed), then the first action;
+* ``text_to_first_action_cached``: the same for a prompt whose embedding is cached (the
+  generator-only program).
 
 The student is the ``--student`` file when given; otherwise a randomly initialised student of
 ``StudentConfig``'s default architecture on the generator's latent size (its weights do not
 change its latency; the record says which). Writes ``experiments/results/text_latency.json``.
 
-    python -m experiments.bench_text --t2m-run runs/t2m
+    python -m experiments.bench_text --t2m-run runs/t2m --sample-steps 4
 """
 
 from __future__ import annotations
@@ -27,7 +34,6 @@ from pathlib import Path
 from typing import Any
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from experiments.bench_student import Setup, proprio_norm, student_variables, time_calls
@@ -65,70 +71,58 @@ def file_student(path: Path) -> tuple[Any, dict]:
 
 def bench_pipeline(enc: Any, run_dir: Path, prompt: str, calls: int, warmup: int,
                    student_path: Path | None = None, guidance: float = 2.5,
-                   seed: int = 0) -> dict[str, Any]:
+                   seed: int = 0, sample_steps: int | None = None) -> dict[str, Any]:
     """The record's ``pipeline`` part: rows, compile times, the generator and the student."""
+    from ghost_jax.conditioning.text2motion.pipeline import FirstWindow
     from ghost_jax.conditioning.text2motion.run import load_text2motion_run
-    from ghost_jax.conditioning.text2motion.sample import _SAMPLE_WINDOW
-    from ghost_jax.student.schedule import cosine_schedule
 
     run = load_text2motion_run(run_dir)
-    if run.text_dim != enc.dim:
-        raise ValueError(f"{run_dir}: trained on {run.text_dim}-d text embeddings, the encoder "
-                         f"gives {enc.dim}-d ones")
     cfg = run.cfg.model
-    sched = cosine_schedule(cfg.diffusion_steps)
     if student_path is not None:
         student, student_info = file_student(student_path)
     else:
         student, student_info = random_student(cfg.latent_dim,
                                                int(run.latent_config["num_joints"]), seed)
+    t0 = time.perf_counter()
+    fw = FirstWindow(enc, run, guidance, sample_steps)  # compiles every program it runs
+    load_s = time.perf_counter() - t0
     rng = np.random.default_rng(seed)
     proprio = rng.standard_normal((1, student_info["proprio"]), dtype=np.float32)
     action = int(student.arch.action_dim)
-    prefix = jnp.zeros((1, cfg.window, cfg.latent_dim))
-    mask = jnp.zeros((1, cfg.window))
     key = jax.random.PRNGKey(seed)
-
-    def generate(text: np.ndarray, i: int) -> np.ndarray:
-        z = _SAMPLE_WINDOW(cfg, run.net, sched, jax.random.fold_in(key, i), jnp.asarray(text),
-                           prefix, mask, guidance, None)
-        return np.asarray(run.stats.destandardize(z[0]))
 
     def first_action(latents: np.ndarray, i: int) -> np.ndarray:
         noise = np.random.default_rng(i).standard_normal((1, action), dtype=np.float32)
         return student.act(latents[:1], proprio, noise)
 
-    batch = enc.tokenizer([prompt])
-    text = np.asarray(enc.forward(batch.ids, batch.mask), np.float32)
+    def chain(i: int, use_cache: bool = False) -> np.ndarray:
+        return first_action(fw.window(prompt, jax.random.fold_in(key, i), use_cache), i)
+
     t0 = time.perf_counter()
-    latents = generate(text, 0)
-    compile_s = time.perf_counter() - t0
-    first_action(latents, 0)
-
-    def chain(i: int) -> np.ndarray:
-        return first_action(generate(np.asarray(enc._encode([prompt]), np.float32), i), i)
-
+    chain(0)  # the first prompt after load: compiled at load, so no trace here
+    first_call_ms = (time.perf_counter() - t0) * 1e3
+    batch = enc.tokenizer([prompt])
+    text = np.asarray(enc.forward(batch.ids, batch.mask), np.float32)[0]
+    latents = fw.from_embedding(text, key)
     rows = {"tokenize": lambda i: enc.tokenizer([prompt]),
             "encode": lambda i: np.asarray(enc.forward(batch.ids, batch.mask)),
-            "generate": lambda i: generate(text, i),
+            "generate": lambda i: fw.from_embedding(text, jax.random.fold_in(key, i)),
             "first_action": lambda i: first_action(latents, i),
-            "text_to_first_action": chain}
+            "text_to_first_action": chain,
+            "text_to_first_action_cached": lambda i: chain(i, use_cache=True)}
     out = []
     for name, fn in rows.items():
-        n = calls if name in ("tokenize", "encode", "first_action") else max(calls // 5, 5)
+        n = calls if name in ("tokenize", "encode", "first_action") else max(calls // 2, 5)
         out.append({"stage": name, "batch": 1, **time_calls(fn, n, min(warmup, n))})
-        print(f"[bench_text] {name:>20}: {out[-1]['median_ms']:.2f} ms "
+        print(f"[bench_text] {name:>28}: {out[-1]['median_ms']:.2f} ms "
               f"(p10 {out[-1]['p10_ms']:.2f}, p90 {out[-1]['p90_ms']:.2f})", flush=True)
     split = {r["stage"]: r["median_ms"] for r in out}
     return {
-        "rows": out, "generate_compile_s": compile_s,
+        "rows": out, "pipeline_load_s": load_s, "first_call_after_load_ms": first_call_ms,
         "sum_of_stage_medians_ms": sum(split[s] for s in ("tokenize", "encode", "generate",
                                                            "first_action")),
         "goal_ms": 50.0,
-        "generator": {"run": str(run_dir), "step": run.step, "window": cfg.window,
-                      "latent_dim": cfg.latent_dim, "width": cfg.width, "depth": cfg.depth,
-                      "sample_steps": cfg.sample_steps, "guidance": guidance,
-                      "denoiser_passes_per_step": 2 if guidance not in (0.0, 1.0) else 1},
+        "generator": {"run": str(run_dir), "step": run.step, **fw.info},
         "student": student_info,
     }
 

@@ -402,3 +402,24 @@ def test_adapter_refuses_another_robot(t2m_run):
     other = SimpleNamespace(name="h1")  # the adapter reads only the robot's name
     with pytest.raises(ValueError, match="robot 'g1'"):
         load_generator(root / "run", other, 10.0, embedder=BagOfWords())
+
+
+def test_batched_single_windows_match_generate(t2m_run):
+    from ghost_jax.conditioning.text2motion.run import (
+        generate,
+        generate_single_windows,
+        load_text2motion_run,
+    )
+
+    root, _ = t2m_run
+    run, key = load_text2motion_run(root / "run"), jax.random.PRNGKey(4)
+    # chunk 1: the same noise as generate's first window, so the same clip
+    (one,) = generate_single_windows(run, BagOfWords(), ["squat down"], 12, key, chunk=1)
+    ref = generate(run, BagOfWords(), ["squat down"], [12], key).clip
+    np.testing.assert_allclose(one.joint_pos, ref.joint_pos, atol=1e-5)
+    three = generate_single_windows(run, BagOfWords(), ["squat down", "wave", "squat down"],
+                                    12, key, chunk=2)  # one full chunk, one padded
+    assert [c.num_frames for c in three] == [12] * 3 and three[1].text == "wave"
+    assert not np.allclose(three[0].joint_pos, three[2].joint_pos)
+    with pytest.raises(ValueError, match="one window"):
+        generate_single_windows(run, BagOfWords(), ["wave"], 17, key)

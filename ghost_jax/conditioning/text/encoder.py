@@ -39,6 +39,7 @@ from ghost_jax.conditioning.text.model_files import (
 from ghost_jax.conditioning.text.tokenize import (
     TextInputError,
     Tokenizer,
+    bucket_lengths,
     check_prompt,
     validate_texts,
 )
@@ -168,10 +169,36 @@ class TextEncoder:
         """Longest input in tokens, [CLS] and [SEP] included; longer texts are truncated."""
         return self.cfg.max_seq_length
 
+    def pooled(self, params: dict[str, Any], ids: jax.Array, mask: jax.Array) -> jax.Array:
+        """The pure forward ``ids, mask (B, L) -> (B, H)`` unit-norm embeddings, for callers
+        that jit it into a larger program (``text2motion.FirstWindow``)."""
+        return mean_pool_normalize(self._model.apply({"params": params}, ids, mask), mask)
+
     def _forward_impl(self, params: dict[str, Any], ids: jax.Array,
                       mask: jax.Array) -> jax.Array:
         self.traces += 1  # runs only while tracing
-        return mean_pool_normalize(self._model.apply({"params": params}, ids, mask), mask)
+        return self.pooled(params, ids, mask)
+
+    def precompile(self, max_tokens: int = 32, batch: int = 1) -> list[int]:
+        """Trace and compile the forward of every length bucket up to ``max_tokens`` for
+        ``batch`` rows, so the first texts after load run compiled code. Returns the
+        bucket lengths compiled."""
+        lengths = bucket_lengths(min(max_tokens, self.max_tokens), self.max_tokens)
+        for n in lengths:
+            ids = np.full((batch, n), self.cfg.pad_token_id, np.int32)
+            self.forward(ids, np.ones((batch, n), np.int32))
+        return lengths
+
+    def cached(self, text: str) -> np.ndarray | None:
+        """The in-memory embedding ``(H,)`` of ``text`` if it was embedded before, else None."""
+        return self._memory.get(text)
+
+    def remember(self, text: str, row: np.ndarray) -> None:
+        """Add the embedding ``row (H,)`` of ``text``, made elsewhere, to the memory cache."""
+        row = np.asarray(row, np.float32)
+        if row.shape != (self.dim,):
+            raise TextInputError(f"embedding of shape {row.shape}, expected ({self.dim},)")
+        self._memory[text] = row
 
     def _check_batch(self, ids: np.ndarray, mask: np.ndarray) -> None:
         ids, mask = np.asarray(ids), np.asarray(mask)

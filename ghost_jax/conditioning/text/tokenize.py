@@ -73,6 +73,11 @@ def validate_texts(texts: Sequence[str]) -> list[str]:
     return out
 
 
+def bucket_lengths(n: int, max_len: int) -> list[int]:
+    """The padded lengths a text of 1..``n`` tokens can take (``bucket_length``), ascending."""
+    return sorted({bucket_length(k, max_len) for k in range(1, n + 1)})
+
+
 def bucket_length(n: int, max_len: int) -> int:
     """The smallest ``LENGTH_BUCKETS`` entry ≥ ``n``, capped at ``max_len``."""
     for b in LENGTH_BUCKETS:

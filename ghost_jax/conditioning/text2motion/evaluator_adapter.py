@@ -17,7 +17,12 @@ from pathlib import Path
 import jax
 
 from ghost_jax.conditioning.text2motion.data import TextEmbedder
-from ghost_jax.conditioning.text2motion.run import default_embedder, generate, load_text2motion_run
+from ghost_jax.conditioning.text2motion.run import (
+    default_embedder,
+    generate,
+    generate_single_windows,
+    load_text2motion_run,
+)
 from ghost_jax.motion.clip import MotionClip
 from ghost_jax.robots.spec import RobotSpec
 
@@ -30,10 +35,12 @@ def control_steps(num_frames: int, fps: float, run_fps: float) -> int:
 
 def load_generator(
     run_dir: Path, spec: RobotSpec, fps: float, embedder: TextEmbedder | None = None,
-    guidance: float = 2.5, seed: int = 0,
+    guidance: float = 2.5, seed: int = 0, num_steps: int | None = None,
 ) -> Callable[[list[str], int], list[MotionClip]]:
     """``generate(texts, num_frames)`` of the text2motion run at ``run_dir`` (its EMA weights,
-    classifier-free ``guidance``); ValueError when the run's robot is not ``spec``'s."""
+    classifier-free ``guidance``, ``num_steps`` DDIM steps, default the run's); ValueError
+    when the run's robot is not ``spec``'s. Clips of one window are sampled in batches
+    (``generate_single_windows``), longer ones text by text."""
     run = load_text2motion_run(Path(run_dir))
     robot = run.latent_config["robot"]
     if robot != spec.name:
@@ -46,10 +53,14 @@ def load_generator(
     def generate_clips(texts: list[str], num_frames: int) -> list[MotionClip]:
         nonlocal key
         steps = control_steps(num_frames, fps, run_fps)
+        if steps <= run.cfg.model.window:
+            key, sub = jax.random.split(key)
+            return generate_single_windows(run, embedder, texts, steps, sub, guidance,
+                                           num_steps)
         out = []
         for text in texts:
             key, sub = jax.random.split(key)
-            made = generate(run, embedder, [text], [steps], sub, guidance)
+            made = generate(run, embedder, [text], [steps], sub, guidance, num_steps)
             out.append(made.clip)
         return out
 

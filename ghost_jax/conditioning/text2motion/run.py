@@ -46,7 +46,7 @@ from ghost_jax.conditioning.motion_ae import (
 )
 from ghost_jax.conditioning.text2motion.data import SegmentLike, TextEmbedder, build_table
 from ghost_jax.conditioning.text2motion.model import Text2MotionConfig
-from ghost_jax.conditioning.text2motion.sample import generate_latents, switch_jerk
+from ghost_jax.conditioning.text2motion.sample import _SAMPLE_WINDOW, generate_latents, switch_jerk
 from ghost_jax.conditioning.text2motion.train import Data, T2MState, T2MTrainConfig, make_train
 from ghost_jax.motion.captions import load_captions
 from ghost_jax.motion.clip import MotionClip
@@ -318,6 +318,39 @@ def generate(
     q = features[:, feature_slices(joints, bodies)["joint_pos"]]
     return Generated(latents=latents, features=features, clip=clip, switches=switches,
                      jerk=[switch_jerk(q, fps, s) for s in switches])
+
+
+def generate_single_windows(
+    run: Text2MotionRun, embedder: TextEmbedder, prompts: Sequence[str], length: int,
+    key: jax.Array, guidance: float = 2.5, num_steps: int | None = None, chunk: int = 64,
+) -> list[MotionClip]:
+    """One clip of ``length`` control steps (at most one window) per prompt, the windows
+    sampled ``chunk`` prompts at a time: the distribution of ``generate`` for a one-window
+    clip (no prefix), many prompts in few sampler calls (the evaluator's use)."""
+    cfg = run.cfg.model
+    if not 1 <= length <= cfg.window:
+        raise ValueError(f"length {length}: must be in 1..{cfg.window} (one window)")
+    if embedder.dim != run.text_dim:
+        raise ValueError(f"text encoder gives {embedder.dim}-d embeddings, the run was trained "
+                         f"on {run.text_dim}-d ones")
+    texts = np.asarray(embedder.embed(list(prompts)), np.float32)
+    sched = cosine_schedule(cfg.diffusion_steps)
+    joints, bodies = run.latent_config["num_joints"], run.latent_config["num_bodies"]
+    fps = float(run.latent_config["fps"])
+    clips = []
+    for start in range(0, len(prompts), chunk):
+        rows = texts[start:start + chunk]
+        pad = np.zeros((chunk - len(rows), rows.shape[1]), np.float32)  # one compiled shape
+        shape = (chunk, cfg.window, cfg.latent_dim)
+        z = _SAMPLE_WINDOW(cfg, run.net, sched, jax.random.fold_in(key, start),
+                           jnp.asarray(np.concatenate([rows, pad])), jnp.zeros(shape),
+                           jnp.zeros(shape[:2]), guidance, num_steps)[: len(rows), :length]
+        feats = np.asarray(run.ae.preview(run.ae_params, run.stats.destandardize(z))[..., 0, :])
+        for i, f in enumerate(feats):
+            clip = features_to_clip(f, joints, bodies, fps, f"generated_{start + i}")
+            clips.append(dataclasses.replace(clip, source=f"text2motion {run.cfg.latent_run}",
+                                             text=prompts[start + i]))
+    return clips
 
 
 def default_embedder() -> TextEmbedder:

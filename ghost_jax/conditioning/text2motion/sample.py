@@ -6,7 +6,8 @@ and classifier-free guidance,
     x0_hat = x0_null + s·(x0_text − x0_null)        (s = 0: unconditional, s = 1: conditional)
 
 with the known prefix written back into x_t before every call and into x0_hat after it, so the
-window starts exactly from the frames it continues. A clip longer than a window is a chain:
+window starts exactly from the frames it continues; x0_text and x0_null come from one denoiser
+call on the batch doubled. A clip longer than a window is a chain:
 window 1 from nothing, each next window from the last ``overlap`` frames of what exists, its
 new frames appended. A prompt switch at frame S is a chain whose windows after S take the
 second caption; the first of them continues from the last frames of the first prompt.
@@ -34,12 +35,20 @@ def guided_x0(
     model: MotionDenoiser, net: Any, x_t: jax.Array, t: jax.Array, known: jax.Array,
     mask: jax.Array, text: jax.Array, guidance: jax.Array | float,
 ) -> jax.Array:
-    """x0_hat (B, T, L) with the prefix (mask (B, T), known (B, T, L)) kept and CFG scale s."""
+    """x0_hat (B, T, L) with the prefix (mask (B, T), known (B, T, L)) kept and CFG scale s.
+
+    The conditional and the unconditional pass are one denoiser call on a batch of 2B (the
+    rows do not interact: same result, half the dispatched programs of two calls)."""
     m = mask[..., None]
     x_in = m * known + (1.0 - m) * x_t
     batch = x_t.shape[0]
-    cond = model.apply(net, x_in, t, known, mask, text, jnp.zeros((batch,), bool))
-    null = model.apply(net, x_in, t, known, mask, text, jnp.ones((batch,), bool))
+
+    def twice(a: jax.Array) -> jax.Array:
+        return jnp.concatenate([a, a], axis=0)
+
+    drop = jnp.arange(2 * batch) >= batch  # rows B.. are the null-text pass
+    both = model.apply(net, twice(x_in), twice(t), twice(known), twice(mask), twice(text), drop)
+    cond, null = both[:batch], both[batch:]
     x0 = null + guidance * (cond - null)
     return m * known + (1.0 - m) * x0
 

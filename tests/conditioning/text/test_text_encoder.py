@@ -106,3 +106,17 @@ def test_bad_input_and_long_text(text_encoder):
     ref = text_encoder.forward(np.array([ids]), np.ones((1, 256), np.int32))
     np.testing.assert_allclose(e, ref, atol=1e-6)
     assert text_encoder.check_prompt(WALK) == 6
+
+
+def test_precompile_leaves_nothing_to_trace(text_encoder):
+    """After ``precompile(32)`` batch-1 texts of up to 32 tokens run compiled programs."""
+    assert text_encoder.precompile(32) == [16, 32]
+    before = text_encoder.traces
+    text_encoder._encode([" ".join(["walk"] * 25)])  # 27 tokens: the (1, 32) bucket
+    text_encoder._encode(["walk"])
+    assert text_encoder.traces == before
+    assert text_encoder.cached("never embedded") is None
+    text_encoder.remember("never embedded", np.ones(384, np.float32))
+    np.testing.assert_array_equal(text_encoder.embed(["never embedded"])[0], 1.0)
+    with pytest.raises(TextInputError, match="expected"):
+        text_encoder.remember("bad", np.ones(3))
