@@ -17,7 +17,9 @@ Rows (median wall of the timed calls after ``--warmup`` untimed ones; p10/p90/me
 * ``text_to_first_action``: tokenise, then MiniLM and the sampler as one compiled program
   (``FirstWindow.window``, the embedding cache bypassed), then the first action;
 * ``text_to_first_action_cached``: the same for a prompt whose embedding is cached (the
-  generator-only program).
+  generator-only program);
+* ``reference_generate_two_pass``: the sampler as it was before (two denoiser calls per step,
+  the run's ``sample_steps``), timed in the same process for comparison.
 
 The student is the ``--student`` file when given; otherwise a randomly initialised student of
 ``StudentConfig``'s default architecture on the generator's latent size (its weights do not
@@ -34,6 +36,7 @@ from pathlib import Path
 from typing import Any
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from experiments.bench_student import Setup, proprio_norm, student_variables, time_calls
@@ -67,6 +70,30 @@ def file_student(path: Path) -> tuple[Any, dict]:
     sf = load_student_file(path)
     return sf.student, {"source": str(path), "latent_dim": sf.latent_dim,
                         "proprio": sf.proprio_size}
+
+
+def two_pass_generate(run: Any, steps: int, guidance: float) -> Any:
+    """The sampler before ``FirstWindow`` (the reference row): the conditional and the null
+    pass as two denoiser calls per DDIM step, ``steps`` steps, jitted on its own."""
+    from ghost_jax.conditioning.text2motion.model import MotionDenoiser
+    from ghost_jax.student.sampler import ddim_sample
+    from ghost_jax.student.schedule import cosine_schedule
+
+    cfg = run.cfg.model
+    model, sched = MotionDenoiser(cfg), cosine_schedule(cfg.diffusion_steps)
+    shape = (1, cfg.window, cfg.latent_dim)
+
+    def sample(net: Any, stats: Any, text: Any, key: Any) -> Any:
+        zeros, mask = jnp.zeros(shape), jnp.zeros(shape[:2])
+
+        def model_fn(x_t: Any, t: Any, _: Any) -> Any:
+            cond = model.apply(net, x_t, t[:, 0], zeros, mask, text, jnp.zeros((1,), bool))
+            null = model.apply(net, x_t, t[:, 0], zeros, mask, text, jnp.ones((1,), bool))
+            return null + guidance * (cond - null)
+
+        return stats.destandardize(ddim_sample(model_fn, sched, key, None, shape, steps)[0])
+
+    return jax.jit(sample)
 
 
 def bench_pipeline(enc: Any, run_dir: Path, prompt: str, calls: int, warmup: int,
@@ -104,12 +131,16 @@ def bench_pipeline(enc: Any, run_dir: Path, prompt: str, calls: int, warmup: int
     batch = enc.tokenizer([prompt])
     text = np.asarray(enc.forward(batch.ids, batch.mask), np.float32)[0]
     latents = fw.from_embedding(text, key)
+    reference = two_pass_generate(run, cfg.sample_steps, guidance)
+    np.asarray(reference(run.net, run.stats, text[None], key))  # compile outside the timing
     rows = {"tokenize": lambda i: enc.tokenizer([prompt]),
             "encode": lambda i: np.asarray(enc.forward(batch.ids, batch.mask)),
             "generate": lambda i: fw.from_embedding(text, jax.random.fold_in(key, i)),
             "first_action": lambda i: first_action(latents, i),
             "text_to_first_action": chain,
-            "text_to_first_action_cached": lambda i: chain(i, use_cache=True)}
+            "text_to_first_action_cached": lambda i: chain(i, use_cache=True),
+            "reference_generate_two_pass": lambda i: np.asarray(
+                reference(run.net, run.stats, text[None], jax.random.fold_in(key, i)))}
     out = []
     for name, fn in rows.items():
         n = calls if name in ("tokenize", "encode", "first_action") else max(calls // 2, 5)
@@ -123,6 +154,9 @@ def bench_pipeline(enc: Any, run_dir: Path, prompt: str, calls: int, warmup: int
                                                            "first_action")),
         "goal_ms": 50.0,
         "generator": {"run": str(run_dir), "step": run.step, **fw.info},
+        "reference": {"row": "reference_generate_two_pass", "sample_steps": cfg.sample_steps,
+                      "denoiser_calls_per_step": 2, "what": "the sampler this record's "
+                      "predecessor timed (two denoiser calls per step, the run's step count)"},
         "student": student_info,
     }
 

@@ -2,9 +2,12 @@
 the generator's and the evaluator's provenance and the headline figures pulled out.
 
 Runs the protocol (``ghost_jax.eval.text_motion.protocol``) on the held-out fold the evaluator
-was trained without (the generator must have been trained with the same ``--test-fold``), writes
-the full result to ``RUN/eval_text2motion.json`` and the record to
-``experiments/results/text2motion_eval.json`` (``--out``).
+was trained without, writes the full result to ``RUN/eval_text2motion.json`` (``--result``) and
+the record to ``experiments/results/text2motion_eval.json`` (``--out``). The record says which
+of two protocols the generator ran under: trained with the evaluator's ``--test-fold``, the
+held-out clips are new to it (motion and words: generalisation to unseen motion); trained on
+every clip, it saw their motion under the training captions and only the EVAL paraphrases are
+new (held-out paraphrases). The evaluator never saw the held-out clips in either.
 
     python -m experiments.text2motion_eval --run runs/t2m --evaluator runs/evaluator \\
         --motions stand ... .data/gmt/walk_stand.pkl
@@ -13,6 +16,7 @@ the full result to ``RUN/eval_text2motion.json`` and the record to
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import sys
@@ -69,18 +73,26 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     p.add_argument("--motions", nargs="*", default=[])
     p.add_argument("--samples-per-text", type=int, default=3)
     p.add_argument("--num-boot", type=int, default=200)
+    p.add_argument("--guidance", type=float, default=2.5)
+    p.add_argument("--sample-steps", type=int, default=None,
+                   help="DDIM steps (default: the run's)")
+    p.add_argument("--result", type=Path, default=None,
+                   help="protocol result JSON (default: RUN/eval_text2motion.json)")
     p.add_argument("--device", default="2-core dev CPU" if os.cpu_count() == 2 else None)
     p.add_argument("--out", type=Path, default=DEFAULT_OUT)
     argv_list = list(sys.argv[1:] if argv is None else argv)
     args = p.parse_args(argv_list)
-    result_path = args.run / "eval_text2motion.json"
+    result_path = args.result or args.run / "eval_text2motion.json"
     cmd = EvalText2Motion(run=str(args.run), evaluator=args.evaluator, captions=args.captions,
                           motions=tuple(args.motions), out=result_path,
                           samples_per_text=args.samples_per_text, num_boot=args.num_boot)
-    run_eval_text2motion(cmd, load_generator=load_generator)
+    loader = functools.partial(load_generator, guidance=args.guidance,
+                               num_steps=args.sample_steps)
+    run_eval_text2motion(cmd, load_generator=loader)
     result = json.loads(result_path.read_text())
     t2m, ev = _read(args.run / "config.json"), _read(args.evaluator / "config.json")
     rows = (args.run / "metrics.csv").read_text().splitlines()
+    held = t2m.get("data", {}).get("held_out_clips")
     last = dict(zip(rows[0].split(","), rows[-1].split(","), strict=True)) if len(rows) > 1 \
         else {}
     record = {
@@ -91,8 +103,14 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
                       "train_loss": float(last.get("loss", "nan")),
                       "held_out_loss": float(last.get("held_out", "nan")),
                       "wall_s": float(last.get("run_wall_s", "nan")),
-                      "model": t2m.get("model"), "held_out_clips": t2m.get("data", {}).get(
-                          "held_out_clips")},
+                      "model": t2m.get("model"), "held_out_clips": held,
+                      "guidance": args.guidance,
+                      "sample_steps": args.sample_steps or (t2m.get("model") or {}).get(
+                          "sample_steps")},
+        "protocol": ("held-out clips: the generator never saw the test clips" if held else
+                     "held-out paraphrases: the generator was trained on every clip with its "
+                     "TRAIN captions; the test clips' EVAL paraphrases (the queries) are new to "
+                     "it, their motion is not; the evaluator never saw the test clips"),
         "evaluator": {"dir": str(args.evaluator), "train_clips": len(ev.get("train_clips", [])),
                       "metrics_tail": _read(args.evaluator / "metrics.json")[-1:]
                       if (args.evaluator / "metrics.json").is_file() else None},

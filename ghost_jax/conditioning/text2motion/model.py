@@ -15,7 +15,7 @@ predicts the clean window x0 from
 Layout (P latents per token, N = T / P tokens)::
 
     tokens = Dense(patch(concat(x_t, known, mask)))  + sinusoidal position      (N, W)
-    y      = TimestepEmbed(t) + MLP(e or null)                                  (W,)
+    y      = TimestepEmbed(t) + MLP(LN(e or null))                              (W,)
     per block: (shift, scale, gate) x 2 = Dense_0(SiLU(y))
                h ← h + gate_a · SelfAttention(LN(h)·(1 + scale_a) + shift_a)
                h ← h + gate_m · MLP(LN(h)·(1 + scale_m) + shift_m)
@@ -143,6 +143,9 @@ class MotionDenoiser(nn.Module):
         h = h + position_embedding(tokens, c.width)
         null = self.param("null_text", nn.initializers.normal(0.02), (c.text_dim,))
         text = jnp.where(drop[:, None], null, text)
+        # A unit-norm D-d embedding has entries of ~1/sqrt(D): normalised to unit variance,
+        # the caption signal starts as large as the timestep's instead of ~30x smaller.
+        text = nn.LayerNorm(epsilon=1e-6, name="text_norm")(text)
         e = nn.Dense(c.width, kernel_init=_XAVIER, name="text_0")(text)
         e = nn.Dense(c.width, kernel_init=_XAVIER, name="text_1")(nn.silu(e))
         y = TimestepEmbed(c.width, name="t_embed")(t) + e
