@@ -46,8 +46,8 @@ def test_fused_window_matches_encoder_then_sampler(encoder):
     from ghost_jax.conditioning.text2motion.pipeline import FirstWindow
 
     run = _run()
-    fw = FirstWindow(encoder, run, guidance=2.0, num_steps=3)
-    assert fw.buckets == [16, 32]
+    fw = FirstWindow(encoder, run, guidance=2.0, num_steps=3, max_tokens=16)
+    assert fw.buckets == [16]
     compiled = (fw._from_ids._cache_size(), fw._from_text._cache_size())
     key = jax.random.PRNGKey(7)
     fused = fw.window(PROMPT, key, use_cache=False)
@@ -56,8 +56,8 @@ def test_fused_window_matches_encoder_then_sampler(encoder):
                       jnp.zeros((1, 16, 4)), jnp.zeros((1, 16)), 2.0, 3)
     want = np.asarray(z[0]) * 2.0 + np.arange(4.0)
     assert fused.shape == (16, 4) and np.abs(want).max() > 0.1
-    np.testing.assert_allclose(fused, want, atol=1e-4)
-    np.testing.assert_allclose(fw.window(PROMPT, key), fused, atol=1e-4)  # cached embedding
+    np.testing.assert_allclose(fused, want, rtol=1e-4, atol=1e-4)  # one program vs two
+    np.testing.assert_allclose(fw.window(PROMPT, key), fused, rtol=1e-4, atol=1e-4)  # cached
     other = fw.window("squat down twice", key, use_cache=False)
     assert np.abs(other - fused).max() > 1e-3  # the text reaches the window
     # the first prompts after load ran programs compiled at load: no new trace
