@@ -141,9 +141,9 @@ def test_round_trip(student_path):
                                                       proprio_buffer=STUDENT.history)
 
 
-def test_numpy_student_and_encoder_match_jax(parts, student_path):
-    _, variables, ae, ae_params, lib, _, norm = parts
-    sf = load_student_file(student_path[0])
+def _assert_matches_jax(sf, variables, norm, ae, ae_params, lib) -> None:
+    """The NumPy student and encoder of ``sf`` equal DAgger's ``act`` with ``variables`` and
+    ``encode_library`` with ``ae_params``."""
     a, b = sf.action_size, 3
     rng = np.random.default_rng(1)
     latent = rng.normal(size=(b, sf.latent_dim)).astype(np.float32)
@@ -161,6 +161,11 @@ def test_numpy_student_and_encoder_match_jax(parts, student_path):
         encode_library(ae, ae_params, lib)), atol=1e-5, rtol=1e-5)
 
 
+def test_numpy_student_and_encoder_match_jax(parts, student_path):
+    _, variables, ae, ae_params, lib, _, norm = parts
+    _assert_matches_jax(load_student_file(student_path[0]), variables, norm, ae, ae_params, lib)
+
+
 def test_half_precision_student_keeps_parity(parts, student_path, tmp_path):
     """A student file with float16 weights: its NumPy student and encoder equal the JAX ones
     on the rounded weights (statistics kept as they were)."""
@@ -172,22 +177,12 @@ def test_half_precision_student_keeps_parity(parts, student_path, tmp_path):
     assert sf.student_params["student/proprio_norm/std"].dtype == np.float32
     assert {v.dtype for k, v in sf.encoder_params.items() if k.startswith("net/")} == {
         np.dtype("float16")}
-    half = jax.tree.map(lambda x: jnp.asarray(x, jnp.float16).astype(jnp.float32), variables)
-    a, b = sf.action_size, 3
-    rng = np.random.default_rng(1)
-    latent = rng.normal(size=(b, sf.latent_dim)).astype(np.float32)
-    proprio = rng.normal(size=(b, sf.proprio_size)).astype(np.float32)
-    seeds, step = jax.random.split(jax.random.PRNGKey(2), b), 7
-    dagger = make_dagger(STUDENT, types.SimpleNamespace(action_size=a), None)
-    want = jax.jit(dagger.act, static_argnums=5)(half, norm, latent, proprio, seeds, step)
-    noise = jax.vmap(lambda s: jax.random.normal(jax.random.fold_in(s, step), (a,)))(seeds)
-    got = sf.student().act(latent, proprio, np.asarray(noise))
-    scale = max(float(np.abs(np.asarray(want)).max()), 1.0)
-    np.testing.assert_allclose(got, np.asarray(want), atol=1e-6 * scale, rtol=1e-5)
-    half_ae = ae_params.replace(net=jax.tree.map(
-        lambda x: jnp.asarray(x, jnp.float16).astype(jnp.float32), ae_params.net))
-    np.testing.assert_allclose(library_latents(sf, lib), np.asarray(
-        encode_library(ae, half_ae, lib)), atol=1e-5, rtol=1e-5)
+
+    def rounded(tree):
+        return jax.tree.map(lambda x: jnp.asarray(x, jnp.float16).astype(jnp.float32), tree)
+
+    _assert_matches_jax(sf, rounded(variables), norm, ae,
+                        ae_params.replace(net=rounded(ae_params.net)), lib)
 
 
 def test_mujoco_playback(student_path, parts):
