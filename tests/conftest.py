@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Any
 
 # The suite compiles far more than it runs (a few steps per program): XLA's CPU backend at LLVM
 # -O0 compiles about a quarter faster (tests/envs/test_tracking.py: 96 s -> 70 s on a 2-core
@@ -27,6 +28,28 @@ SHARED = REPO_ROOT.parent / "shared"
 # persistent cache keeps every executable that took over a second to compile.
 jax.config.update("jax_compilation_cache_dir", str(REPO_ROOT / ".pytest_cache" / "xla"))
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    config.addinivalue_line(
+        "markers", "heavy(seconds): a module that runs for minutes (MJX and teacher compiles), "
+        "about this long alone on the 2-core dev CPU; under xdist the longest start first")
+    # xdist orders modules by their number of tests by default, which starts the few-test
+    # modules that compile for minutes last (one then ran alone for minutes at the end of the
+    # suite): collection order instead, which pytest_collection_modifyitems sets.
+    if hasattr(config.option, "loadscopereorder"):
+        config.option.loadscopereorder = False
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Heavy modules (``pytestmark = pytest.mark.heavy(seconds)``) first, the longest first
+    (the other workers fill in with light modules), then the rest in collection order."""
+    def weight(item: pytest.Item) -> float:
+        module = item.getparent(pytest.Module)
+        mark = module.get_closest_marker("heavy") if module is not None else None
+        return -float(mark.kwargs.get("seconds", mark.args[0] if mark.args else 1)) if mark else 0
+
+    items.sort(key=weight)  # stable: each module's tests stay together and in their order
 
 
 @pytest.fixture(scope="session")
@@ -70,6 +93,54 @@ def tiny_teacher_run(short_clip_files):
         num_bins=4, network=NetworkConfig(kind="mlp", actor_hidden=(32,), critic_hidden=(32,)))
     return RunConfig(teacher=teacher, env=TrackingConfig(future_steps=(1,)),
                      motions=short_clip_files)
+
+
+# What ``teacher_builds`` built in this process, by the repr of everything the builder reads.
+_TEACHER_BUILDS: dict[str, Any] = {}
+
+
+@pytest.fixture
+def teacher_builds():
+    """Teacher runs of one config share one env, one ``Teacher`` and one evaluator per process.
+
+    ``jax.jit`` caches traces and executables per function: the teacher loop's second and later
+    calls on one config (a resume, a sweep member trained on) then reuse the first call's
+    update and evaluator instead of tracing them again (about a minute each on a 2-core CPU,
+    which XLA's persistent cache does not save), as one long-running process would. The loop
+    under test is unchanged: only ``build_env``, ``make_train`` and ``teacher_evaluator`` are
+    memoised, by the repr of every argument they read (frozen configs), so a call with another
+    config builds its own.
+    """
+    from ghost_jax.teacher import loop, sweep, train
+
+    build_env, make_train, evaluator = loop.build_env, train.make_train, loop.teacher_evaluator
+
+    def memo(key: str, build):
+        if key not in _TEACHER_BUILDS:
+            _TEACHER_BUILDS[key] = build()
+        return _TEACHER_BUILDS[key]
+
+    def cached_env(cfg, motions=None, num_envs=None):
+        key = repr(("env", cfg.robot, cfg.motions, cfg.motion_fps, cfg.env, cfg.devices,
+                    cfg.teacher.num_envs, motions, num_envs))
+        return memo(key, lambda: build_env(cfg, motions, num_envs))
+
+    def pinned(obj) -> int:  # an id that stays unique: the object is kept alive here
+        return id(memo(f"id {id(obj)}", lambda: obj))
+
+    def cached_teacher(cfg, env):
+        return memo(repr(("teacher", cfg, pinned(env))), lambda: make_train(cfg, env))
+
+    def cached_evaluator(env, teacher):
+        return memo(repr(("evaluator", pinned(env), pinned(teacher))),
+                    lambda: evaluator(env, teacher))
+
+    with pytest.MonkeyPatch.context() as patch:  # its own: a test's monkeypatch.undo() keeps it
+        patch.setattr(loop, "build_env", cached_env)
+        patch.setattr(loop, "make_train", cached_teacher)
+        patch.setattr(sweep, "make_train", cached_teacher)
+        patch.setattr(loop, "teacher_evaluator", cached_evaluator)
+        yield
 
 
 def _require(path: Path, what: str) -> Path:

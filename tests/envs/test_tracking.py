@@ -19,6 +19,8 @@ from ghost_jax.motion.builtin import builtin_clips
 from ghost_jax.motion.library import build_library
 from ghost_jax.robots import load_robot
 
+pytestmark = pytest.mark.heavy(seconds=70)  # alone, 2-core dev CPU, cold cache
+
 N = 4
 
 

@@ -18,11 +18,14 @@ import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from ghost_jax.nets.actor_critic import NetworkConfig, make_actor
 from ghost_jax.nets.moe import DeltaMoE, expert_input_ranges
 from ghost_jax.teacher import loop
 from ghost_jax.teacher.train import dmoe_groups
+
+pytestmark = pytest.mark.heavy(seconds=120)  # alone, 2-core dev CPU, cold cache
 
 PROPRIO = ("gravity", "ang_vel", "joint_pos", "joint_vel", "last_action")
 REF_JOINTS = ("ref_joint_pos", "ref_joint_vel")
@@ -73,7 +76,8 @@ def _train(out, clips, *flags: str) -> int:
                  "--no-evaluate", *flags])
 
 
-def test_a_dmoe_teacher_trains_stops_resumes_and_exports(tmp_path, short_clip_files):
+def test_a_dmoe_teacher_trains_stops_resumes_and_exports(tmp_path, short_clip_files,
+                                                         teacher_builds):
     from ghost_jax.cli.main import main
     from ghost_jax.export.policy_file import load_policy_file
 

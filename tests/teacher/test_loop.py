@@ -16,6 +16,8 @@ import pytest
 
 from ghost_jax.teacher import loop
 
+pytestmark = pytest.mark.heavy(seconds=200)  # alone, 2-core dev CPU, cold cache
+
 
 def _cfg(base: loop.RunConfig, total_steps: int, max_minutes: float | None,
          eval_every: int | None = None) -> loop.RunConfig:
@@ -24,7 +26,7 @@ def _cfg(base: loop.RunConfig, total_steps: int, max_minutes: float | None,
                                max_minutes=max_minutes, eval_every=eval_every)
 
 
-def test_train_interrupt_resume(tmp_path, monkeypatch, tiny_teacher_run):
+def test_train_interrupt_resume(tmp_path, monkeypatch, tiny_teacher_run, teacher_builds):
     """On two short clips (20 and 30 frames): each evaluation plays them to their ends."""
     run = tmp_path / "run"
     cfg = functools.partial(_cfg, tiny_teacher_run)
@@ -108,7 +110,7 @@ def test_train_interrupt_resume(tmp_path, monkeypatch, tiny_teacher_run):
                                 jax.tree.map(np.asarray, loop.checkpoint_tree(resumed)))
 
 
-def test_sweep_members_are_runs(tmp_path, tiny_teacher_run):
+def test_sweep_members_are_runs(tmp_path, tiny_teacher_run, teacher_builds):
     """A 2-member sweep (one vmapped program) writes two teacher runs that resume as runs."""
     from ghost_jax.teacher.sweep import run_sweep
 
