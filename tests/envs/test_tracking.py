@@ -19,7 +19,7 @@ from ghost_jax.motion.builtin import builtin_clips
 from ghost_jax.motion.library import build_library
 from ghost_jax.robots import load_robot
 
-pytestmark = pytest.mark.heavy(seconds=70)  # alone, 2-core dev CPU, cold cache
+pytestmark = pytest.mark.heavy(seconds=70)  # alone, 2-core dev CPU, cold cache (f9b7402)
 
 N = 4
 

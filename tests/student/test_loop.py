@@ -34,7 +34,7 @@ from ghost_jax.student.dagger import StudentConfig
 from ghost_jax.teacher import loop as teacher_loop
 from ghost_jax.teacher.train import TeacherHyper, make_train
 
-pytestmark = pytest.mark.heavy(seconds=100)  # alone, 2-core dev CPU, cold cache
+pytestmark = pytest.mark.heavy(seconds=100)  # a guess (not timed): after the ΔMoE module
 
 SHARED_KEYS = {"success", "e_mpjpe", "e_mpkpe"}
 

@@ -4,8 +4,8 @@
 slices, and its output moves with those and no other), then ``ghost-jax train teacher`` with
 the default network: stopped by its time budget, resumed, exported, the NumPy policy equal to
 the JAX one. One tiny run (4 envs x 4 steps, 32-wide experts, ``short_clip_files``), no MJX
-evaluation, so the one program compiled here is the ΔMoE update (the resume reads it from
-XLA's persistent cache).
+evaluation, so the one program compiled here is the ΔMoE update (the resume reuses it:
+conftest's ``teacher_builds``).
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from ghost_jax.nets.moe import DeltaMoE, expert_input_ranges
 from ghost_jax.teacher import loop
 from ghost_jax.teacher.train import dmoe_groups
 
-pytestmark = pytest.mark.heavy(seconds=120)  # alone, 2-core dev CPU, cold cache
+pytestmark = pytest.mark.heavy(seconds=155)  # CPU s alone, 2-core dev CPU, cold cache
 
 PROPRIO = ("gravity", "ang_vel", "joint_pos", "joint_vel", "last_action")
 REF_JOINTS = ("ref_joint_pos", "ref_joint_vel")

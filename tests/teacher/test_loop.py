@@ -16,7 +16,7 @@ import pytest
 
 from ghost_jax.teacher import loop
 
-pytestmark = pytest.mark.heavy(seconds=250)  # alone, 2-core dev CPU, cold cache
+pytestmark = pytest.mark.heavy(seconds=410)  # CPU s alone, 2-core dev CPU, cold cache
 
 
 def _cfg(base: loop.RunConfig, total_steps: int, max_minutes: float | None,
