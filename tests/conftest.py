@@ -105,7 +105,7 @@ def teacher_builds():
 
     ``jax.jit`` caches traces and executables per function: the teacher loop's second and later
     calls on one config (a resume, a sweep member trained on) then reuse the first call's
-    update and evaluator instead of tracing them again (about a minute each on a 2-core CPU,
+    update and evaluator instead of tracing them again (the update alone: 46 s on the 2-core CPU,
     which XLA's persistent cache does not save), as one long-running process would. The loop
     under test is unchanged: only ``build_env``, ``make_train`` and ``teacher_evaluator`` are
     memoised, by the repr of every argument they read (frozen configs), so a call with another
