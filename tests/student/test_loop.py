@@ -34,6 +34,8 @@ from ghost_jax.student.dagger import StudentConfig
 from ghost_jax.teacher import loop as teacher_loop
 from ghost_jax.teacher.train import TeacherHyper, make_train
 
+pytestmark = pytest.mark.heavy(seconds=100)  # a guess (not timed): after the ΔMoE module
+
 SHARED_KEYS = {"success", "e_mpjpe", "e_mpkpe"}
 
 
