@@ -57,6 +57,17 @@ def add_ghost(model: mujoco.MjModel, ghost: mujoco.MjData, scene: mujoco.MjvScen
         scene.geoms[i].rgba[:] = rgba
 
 
+def add_marker(scene: mujoco.MjvScene, pos: Sequence[float], radius: float,
+               rgba: Sequence[float]) -> None:
+    """Append a sphere of ``radius`` at ``pos`` (3,) in colour ``rgba`` to ``scene``."""
+    if scene.ngeom >= scene.maxgeom:
+        raise ValueError(f"scene full ({scene.maxgeom} geoms): no room for a marker")
+    mujoco.mjv_initGeom(scene.geoms[scene.ngeom], mujoco.mjtGeom.mjGEOM_SPHERE,
+                        np.full(3, radius), np.asarray(pos, np.float64), np.eye(3).reshape(-1),
+                        np.asarray(rgba, np.float32))
+    scene.ngeom += 1
+
+
 def pose_ghost(model: mujoco.MjModel, ghost: mujoco.MjData, qpos: np.ndarray,
                offset: Sequence[float]) -> None:
     """Put ``ghost`` at the reference ``qpos`` (nq,) shifted by ``offset`` (3,) m."""
@@ -91,7 +102,10 @@ class OffscreenRenderer:
         self.ghost_offset = np.asarray(ghost_offset, np.float64)
         self.fast = fast
 
-    def render(self, data: mujoco.MjData, ghost_qpos: np.ndarray | None = None) -> np.ndarray:
+    def render(self, data: mujoco.MjData, ghost_qpos: np.ndarray | None = None,
+               markers: Sequence[tuple[Sequence[float], float, Sequence[float]]] = ()
+               ) -> np.ndarray:
+        """One frame; ``markers``: (position (3,), radius m, rgba (4,)) spheres drawn too."""
         self.ctx.make_current()
         lookat = np.array(data.qpos[:3])
         if ghost_qpos is not None:
@@ -106,6 +120,8 @@ class OffscreenRenderer:
         if ghost_qpos is not None:
             pose_ghost(self.model, self.ghost, ghost_qpos, self.ghost_offset)
             add_ghost(self.model, self.ghost, self.scene, self.option)
+        for pos, radius, rgba in markers:
+            add_marker(self.scene, pos, radius, rgba)
         mujoco.mjr_render(self.rect, self.scene, self.mjr)
         rgb = np.empty((self.height, self.width, 3), np.uint8)
         mujoco.mjr_readPixels(rgb, None, self.rect, self.mjr)
@@ -215,5 +231,5 @@ def view(runner, clip: int, steps: int | None = None, realtime: bool = True,
                 time.sleep(max(0.0, runner.pf.control_dt - (time.perf_counter() - t0)))
 
 
-__all__ = ["GHOST_RGBA", "NoGLBackend", "OffscreenRenderer", "add_ghost", "frame_steps",
+__all__ = ["GHOST_RGBA", "NoGLBackend", "OffscreenRenderer", "add_ghost", "add_marker", "frame_steps",
            "gl_context", "pose_ghost", "record", "view", "write_video"]

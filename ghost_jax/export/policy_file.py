@@ -163,13 +163,11 @@ def save_policy_file(pf: PolicyFile, path: str | os.PathLike) -> Path:
     return write_policy_npz(path, *policy_file_contents(pf))
 
 
-def load_policy_file(path: str | os.PathLike) -> PolicyFile:
-    """Read and validate a policy file.
-
-    Raises:
-      PolicyFileError: the file is missing, unreadable (truncated/corrupt), of another format
-        or version, lacks entries, or its arrays disagree with its metadata or are not finite.
-    """
+def read_policy_npz(path: str | os.PathLike, fmt: str = FORMAT
+                    ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """``(meta, arrays)`` of a policy ``.npz`` of format ``fmt``, with every generic check
+    (readable, format and version, ``META_KEYS``, array shapes and finiteness, robot arrays,
+    the actor spec's size); ``PolicyFileError`` otherwise."""
     path = Path(path)
 
     def fail(problem: str) -> PolicyFileError:
@@ -188,9 +186,9 @@ def load_policy_file(path: str | os.PathLike) -> PolicyFile:
         meta = json.loads(str(arrays.pop("meta")[()]))
     except (json.JSONDecodeError, TypeError, IndexError) as err:
         raise fail(f"'meta' is not valid JSON: {err}") from err
-    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+    if not isinstance(meta, dict) or meta.get("format") != fmt:
         raise fail(f"format {meta.get('format') if isinstance(meta, dict) else None!r}, "
-                   f"expected {FORMAT!r}")
+                   f"expected {fmt!r}")
     if meta.get("version") != VERSION:
         raise fail(f"format version {meta.get('version')!r}; this ghost_jax reads version "
                    f"{VERSION} (re-export the policy)")
@@ -218,7 +216,13 @@ def load_policy_file(path: str | os.PathLike) -> PolicyFile:
     if spec_size != obs_size or arrays["obs/mean"].shape != (obs_size,):
         raise fail(f"obs size {obs_size}, actor spec {spec_size}, normaliser "
                    f"{arrays['obs/mean'].shape}")
-    pf = PolicyFile(
+    return meta, arrays
+
+
+def policy_fields(meta: Mapping[str, Any], arrays: Mapping[str, np.ndarray], path: Path
+                  ) -> dict[str, Any]:
+    """``PolicyFile``'s fields from a checked ``read_policy_npz`` result."""
+    return dict(
         network=meta["network"],
         params={k[len("params/"):]: v for k, v in arrays.items() if k.startswith("params/")},
         obs_mean=arrays["obs/mean"], obs_std=arrays["obs/std"], actor_spec=meta["actor_spec"],
@@ -230,6 +234,23 @@ def load_policy_file(path: str | os.PathLike) -> PolicyFile:
         future_steps=tuple(int(s) for s in meta["future_steps"]),
         env_config=meta["env_config"], source=meta.get("source", {}), version=VERSION, path=path,
     )
+
+
+def load_policy_file(path: str | os.PathLike) -> PolicyFile:
+    """Read and validate a policy file.
+
+    Raises:
+      PolicyFileError: the file is missing, unreadable (truncated/corrupt), of another format
+        or version, lacks entries, or its arrays disagree with its metadata or are not finite.
+    """
+    path = Path(path)
+
+    def fail(problem: str) -> PolicyFileError:
+        return PolicyFileError(f"{path}: {problem}")
+
+    meta, arrays = read_policy_npz(path)
+    pf = PolicyFile(**policy_fields(meta, arrays, path))
+    num_joints, obs_size = pf.action_size, pf.obs_size
     try:
         out = pf.policy()(np.zeros(obs_size, np.float32))
     except (KeyError, ValueError, TypeError, IndexError) as err:
@@ -342,5 +363,6 @@ def policy_file_from_run(run_dir: str | os.PathLike, log: Callable[[str], None] 
 
 
 __all__ = ["FORMAT", "VERSION", "PolicyFile", "PolicyFileError", "build_policy_file",
-           "export_policy", "flatten_params", "load_policy_file", "policy_file_contents",
-           "policy_file_from_run", "save_policy_file", "write_policy_npz"]
+           "export_policy", "flatten_params", "load_policy_file", "policy_fields",
+           "policy_file_contents", "policy_file_from_run", "read_policy_npz", "save_policy_file",
+           "write_policy_npz"]

@@ -127,6 +127,25 @@ def skill_critic_spec(num_joints: int, num_tracked: int, nbody: int) -> ObsSpec:
     return ObsSpec(tuple(ObsTerm(n, s) for n, s in sizes.items()))
 
 
+def actor_observation(spec: ObsSpec, history_frames: int, key: jax.Array,
+                      noise: dict[str, jax.Array], robot: RobotKinematics,
+                      default_joint_pos: jax.Array, last_action: jax.Array,
+                      history: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """The skill actor's observation (A,) and the pushed proprio history (H_buf, P).
+
+    Noisy proprioception of ``robot`` (``noise``: ``TaskParams.obs_noise``) and, with
+    ``history_frames`` H > 1, the newest H frames of the history. Shared by ``SkillEnv`` and
+    CPU MuJoCo playback (``eval.skill_sim``).
+    """
+    proprio = O.proprio_terms(robot, default_joint_pos, last_action)
+    noisy = O.add_noise(key, proprio, noise)
+    history = O.push_history(history, O.flatten_proprio(noisy))
+    parts = dict(noisy)
+    if history_frames > 1:
+        parts.update(O.history_terms(history[:history_frames], default_joint_pos.shape[-1]))
+    return spec.concat(parts), history
+
+
 @struct.dataclass
 class SkillEnv:
     """The skill task over ``tracking``'s robot and clips; see the module docstring."""
@@ -269,16 +288,13 @@ class SkillEnv:
                  ) -> tuple[Observation, jax.Array]:
         """Actor (noisy proprioception, its history) and critic observations of ``robot``."""
         te = self.tracking
+        actor, history = actor_observation(self.actor_spec, te.cfg.history, key,
+                                           params.task.obs_noise, robot, te.default_joint_pos,
+                                           info.last_action, info.history)
         proprio = O.proprio_terms(robot, te.default_joint_pos, info.last_action)
-        noisy = O.add_noise(key, proprio, params.task.obs_noise)
-        history = O.push_history(info.history, O.flatten_proprio(noisy))
-        actor_parts = dict(noisy)
-        if te.cfg.history > 1:
-            actor_parts.update(O.history_terms(history[: te.cfg.history], te.num_joints))
         critic_parts = {**proprio, **O.robot_privileged_terms(
             robot, te.ids.anchor_index, foot_force, te.body_weight, info.domain)}
-        return Observation(actor=self.actor_spec.concat(actor_parts),
-                           critic=self.critic_spec.concat(critic_parts)), history
+        return Observation(actor=actor, critic=self.critic_spec.concat(critic_parts)), history
 
 
 def make_skill_env(tracking: TrackingEnv, default_qpos: jax.Array, hand_site: int,
