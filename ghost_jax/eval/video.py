@@ -105,11 +105,14 @@ class OffscreenRenderer:
     def render(self, data: mujoco.MjData, ghost_qpos: np.ndarray | None = None,
                markers: Sequence[tuple[Sequence[float], float, Sequence[float]]] = ()
                ) -> np.ndarray:
-        """One frame; ``markers``: (position (3,), radius m, rgba (4,)) spheres drawn too."""
+        """One frame; ``markers``: (position (3,), radius m, rgba (4,)) spheres drawn too (the
+        camera then looks between the robot and the first, unless a ghost is drawn)."""
         self.ctx.make_current()
         lookat = np.array(data.qpos[:3])
         if ghost_qpos is not None:
             lookat = 0.5 * (lookat + ghost_qpos[:3] + self.ghost_offset)
+        elif markers:  # frame the robot and the first marker (e.g. a reach target)
+            lookat = 0.5 * (lookat + np.asarray(markers[0][0], np.float64))
         self.camera.lookat[:] = lookat
         self.camera.lookat[2] = 0.75
         mujoco.mjv_updateScene(self.model, data, self.option, None, self.camera,
