@@ -11,7 +11,11 @@ For every variant this trains a skill run (``ghost-jax train skills``) and a rea
   minute of simulated time, in the HLC rollouts (and in the skill rollouts);
 - ``skill_diversity``: mean squared gap of the skill policy's actions under two latents on the
   same states (``skills/action_diversity``); ``encoder_alignment``: mean μ_qᵀz;
-- ``disc_reward_smoothness``: mean |r_D(t+1) − r_D(t)| within episodes.
+- ``disc_reward_smoothness``: mean |r_D(t+1) − r_D(t)| within episodes;
+- ``mujoco_*`` (``--mujoco-episodes`` > 0): the exported HLC (``ghost-jax skills export``) on
+  that many reach targets of the full box in CPU MuJoCo (``eval.skill_play.evaluate_reach``,
+  from the default pose, one skill-env episode each): ``mujoco_reach_error_cm`` at the
+  episode's end, ``mujoco_reach_success``, ``mujoco_foot_force_violations_per_min``, falls.
 
     python -m experiments.skills_g1 --out experiments/results/lacoloco.json \
         --motions '.data/g1_moves/*/*.csv.gz' --fps 60 --skill-minutes 60 --hlc-minutes 30
@@ -79,6 +83,22 @@ def variant_figures(skill_run: Path, hlc_run: Path, control_dt: float, tail: int
     }
 
 
+def mujoco_figures(hlc_run: Path, episodes: int, level: float = 1.0, seed: int = 0) -> dict:
+    """The HLC run's reach task in CPU MuJoCo (``eval.skill_play.evaluate_reach``): the
+    ``mujoco_*`` columns of a variant."""
+    from ghost_jax.eval.skill_play import evaluate_reach
+    from ghost_jax.export.skill_file import export_skills
+
+    sf = export_skills(hlc_run, hlc_run / "hlc.npz")
+    out = evaluate_reach(sf, episodes, level=level, seed=seed)
+    return {"mujoco_reach_error_cm": out["reach_error_cm"],
+            "mujoco_reach_min_error_cm": out["min_error_cm"],
+            "mujoco_reach_success": out["reach_success"],
+            "mujoco_foot_force_violations_per_min": out["foot_force_violations_per_min"],
+            "mujoco_falls": out["falls"], "mujoco_episodes": out["episodes"],
+            "mujoco_episode_seconds": out["seconds"], "mujoco_level": level}
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -92,6 +112,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--num-envs", type=int, default=4096)
     parser.add_argument("--tail", type=int, default=5, help="updates averaged per figure")
     parser.add_argument("--local", action="store_true", help="CPU smoke size")
+    parser.add_argument("--mujoco-episodes", type=int, default=16,
+                        help="reach targets of the CPU MuJoCo evaluation per variant (0: none)")
     parser.add_argument("--resume", action="store_true",
                         help="continue the runs under --runs (fresh where there are none)")
     parser.add_argument("--stages", nargs="+", default=["skills", "hlc"],
@@ -126,6 +148,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             continue
         train_hlc(hlc_run_config(hlc), hlc.out, resume=hlc.resume)
         figures = variant_figures(skills.out, hlc.out, skill_cfg.env.control_dt, args.tail)
+        if args.mujoco_episodes > 0:
+            figures.update(mujoco_figures(hlc.out, args.mujoco_episodes))
         record["variants"][name] = {"discriminator": disc, "cat": cat, **figures,
                                     "skill_wall_s": round(t_skills, 1),
                                     "hlc_wall_s": round(time.time() - t0, 1)}

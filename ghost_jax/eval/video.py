@@ -234,5 +234,5 @@ def view(runner, clip: int, steps: int | None = None, realtime: bool = True,
                 time.sleep(max(0.0, runner.pf.control_dt - (time.perf_counter() - t0)))
 
 
-__all__ = ["GHOST_RGBA", "NoGLBackend", "OffscreenRenderer", "add_ghost", "add_marker", "frame_steps",
-           "gl_context", "pose_ghost", "record", "view", "write_video"]
+__all__ = ["GHOST_RGBA", "NoGLBackend", "OffscreenRenderer", "add_ghost", "add_marker",
+           "frame_steps", "gl_context", "pose_ghost", "record", "view", "write_video"]

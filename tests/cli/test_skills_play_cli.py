@@ -68,13 +68,17 @@ def runs(tmp_path_factory):
                             "std": np.ones(size + 3, np.float32)},
              "iteration": np.int32(7)}
     _save(root / "hlc", "hlc", hlc_run.run_config_to_dict(hcfg), 7, htree)
-    return root, tree, htree
+    return root, tree, htree, env
 
 
 def test_export_play_and_eval_an_hlc_run(runs, capsys):
-    root, tree, htree = runs
+    root, tree, htree, env = runs
     assert run_skills_export(tyro.cli(SkillsExport, args=[str(root / "hlc")])) == 0
     sf = load_skill_file(root / "hlc" / "hlc.npz")
+    # the file describes the MJX skill env it came from: layout, q0, hand site, timing
+    assert sf.obs_spec() == env.actor_spec and sf.hand_site[0] == env.hand_site
+    np.testing.assert_allclose(sf.default_joint_pos, env.tracking.default_joint_pos, atol=1e-6)
+    assert sf.control_dt == env.control_dt and sf.skill_env_config() == env.cfg
     assert sf.kind == "hlc" and sf.latent_size == D and sf.source["iteration"] == 7
     assert sf.source["skills"]["iteration"] == 0  # the stand-in skill checkpoint's
     np.testing.assert_array_equal(sf.params["actor/trunk/out/kernel"],

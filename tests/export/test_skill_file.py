@@ -76,7 +76,7 @@ def test_numpy_skill_actor_matches_jax():
 
 
 def test_skill_and_hlc_files_round_trip(tmp_path):
-    sf, (network, hnetwork), (params, hparams) = tiny_skill_file(hlc=True)
+    sf, (_, hnetwork), (_, hparams) = tiny_skill_file(hlc=True)
     path = save_skill_file(sf, tmp_path / "hlc.npz")
     assert is_skill_file(path)
     back = load_skill_file(path)
