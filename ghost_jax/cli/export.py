@@ -157,10 +157,15 @@ def run_export(cmd: Export) -> int:
 
 
 def run_play(cmd: Play) -> int:
+    from ghost_jax.cli import skills_play
     from ghost_jax.eval import mujoco_sim
     from ghost_jax.motion.library import load_clips
     from ghost_jax.robots import load_robot
 
+    if skills_play.is_skill_policy(cmd.policy):  # a latent sweep, or an HLC's reach task
+        return skills_play.run_skills_play(skills_play.SkillsPlay(
+            cmd.policy, video=cmd.video, fps=cmd.fps, width=cmd.width, height=cmd.height,
+            fast_render=cmd.fast_render))
     pf = resolve_policy(cmd.policy)
     clips = load_clips(load_robot(pf.robot), (cmd.motion,), _motion_fps(pf, cmd.motion_fps))
     runner = mujoco_sim.MujocoRunner(pf, mujoco_sim.motion_library(clips, pf.robot))

@@ -71,6 +71,19 @@ def load_skill_policy(path: Path):
     return skill_file_from_run(path) if path.is_dir() else load_skill_file(path)
 
 
+def is_skill_policy(path: Path) -> bool:
+    """Whether ``path`` is a skill / hlc file or run directory (for ``ghost-jax play``)."""
+    from ghost_jax.export.skill_file import is_skill_file
+
+    path = Path(path)
+    if path.is_dir():
+        from ghost_jax.runs import read_run_config, run_kind
+
+        return (path / "config.json").is_file() and \
+            run_kind(read_run_config(path)) in ("skills", "hlc")
+    return path.is_file() and is_skill_file(path)
+
+
 def run_skills_export(cmd: SkillsExport) -> int:
     from ghost_jax.export.skill_file import save_skill_file, skill_file_from_run
 

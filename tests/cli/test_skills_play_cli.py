@@ -12,11 +12,13 @@ import orbax.checkpoint as ocp
 import pytest
 import tyro
 
+from ghost_jax.cli.export import Play, run_play
 from ghost_jax.cli.skills import TrainHlc, TrainSkills, hlc_run_config, skill_run_config
 from ghost_jax.cli.skills_play import (
     SkillsEval,
     SkillsExport,
     SkillsPlay,
+    is_skill_policy,
     run_skills_eval,
     run_skills_export,
     run_skills_play,
@@ -103,8 +105,12 @@ def test_export_play_and_eval_an_hlc_run(runs, capsys):
     assert json.loads(report.read_text())["episodes"] == 2
 
 
-def test_a_skill_file_has_no_reach(tmp_path):
+def test_a_skill_file_has_no_reach(tmp_path, capsys):
     path = save_skill_file(tiny_skill_file()[0], tmp_path / "s.npz")
+    assert is_skill_policy(path) and not is_skill_policy(tmp_path)
+    # ghost-jax play hands a skill file to the sweep
+    assert run_play(tyro.cli(Play, args=[str(path)])) == 0
+    assert "latent  dist m" in capsys.readouterr().out
     with pytest.raises(ValueError, match="has no HLC"):
         run_skills_play(tyro.cli(SkillsPlay, args=[str(path), "--mode", "reach"]))
     with pytest.raises(ValueError, match="--latents must be > 0"):
