@@ -33,6 +33,7 @@ from ghost_jax.cli import (
     fld,
     motion,
     skills,
+    skills_play,
     student,
     text2motion,
     text_eval,
@@ -75,6 +76,9 @@ GROUPS = {
     "student": {"eval": (student.EvalStudent, student.run_eval_student)},
     "fld": {"inspect": (fld.FLDInspect, fld.run_fld_inspect),
             "sample": (fld.FLDSample, fld.run_fld_sample)},
+    "skills": {"export": (skills_play.SkillsExport, skills_play.run_skills_export),
+               "play": (skills_play.SkillsPlay, skills_play.run_skills_play),
+               "eval": (skills_play.SkillsEval, skills_play.run_skills_eval)},
 }
 
 
