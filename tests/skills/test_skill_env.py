@@ -17,7 +17,7 @@ from ghost_jax.envs.config import TrackingConfig, default_params
 from ghost_jax.skills.env import SkillEnvConfig, build_skill_env
 from ghost_jax.skills.features import skill_frame_size
 
-pytestmark = pytest.mark.heavy(seconds=120)  # a guess from 903 CPU s at load ~20 (one MJX compile)
+pytestmark = pytest.mark.heavy(seconds=100)  # 98 s setup (one MJX compile), dev CPU suite run
 
 N, K = 2, 8
 

@@ -22,7 +22,7 @@ from ghost_jax.skills.train import SkillTrainConfig, reward_smoothness
 from ghost_jax.skills.update import SkillRewardConfig, SkillUpdateConfig
 from ghost_jax.testing.skill_probe import SkillProbeEnv
 
-pytestmark = pytest.mark.heavy(seconds=60)  # a guess from 188 CPU s of compiling at load ~20
+pytestmark = pytest.mark.heavy(seconds=30)  # 20 s setup, 2-core dev CPU, suite run
 
 N, T = 4, 4
 

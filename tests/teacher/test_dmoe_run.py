@@ -25,8 +25,6 @@ from ghost_jax.nets.moe import DeltaMoE, expert_input_ranges
 from ghost_jax.teacher import loop
 from ghost_jax.teacher.train import dmoe_groups
 
-pytestmark = pytest.mark.heavy(seconds=155)  # CPU s alone, 2-core dev CPU, cold cache
-
 PROPRIO = ("gravity", "ang_vel", "joint_pos", "joint_vel", "last_action")
 REF_JOINTS = ("ref_joint_pos", "ref_joint_vel")
 REF_ANCHOR = ("ref_anchor_pos", "ref_anchor_ori")
@@ -76,6 +74,11 @@ def _train(out, clips, *flags: str) -> int:
                  "--no-evaluate", *flags])
 
 
+# A whole CLI run (131 s in a suite run on the 2-core dev CPU, mostly the ΔMoE update's
+# compile): an integration check, behind `slow` so CI stays inside its limit; resume, export and the
+# ΔMoE actor's NumPy parity are each checked in CI elsewhere (tests/teacher/test_loop.py,
+# tests/export/test_export.py, tests/teacher/test_dmoe_layouts.py).
+@pytest.mark.slow
 def test_a_dmoe_teacher_trains_stops_resumes_and_exports(tmp_path, short_clip_files,
                                                          teacher_builds):
     from ghost_jax.cli.main import main
