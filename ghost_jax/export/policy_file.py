@@ -311,6 +311,33 @@ def export_policy(run_dir: str | os.PathLike, out_path: str | os.PathLike) -> Po
     return dataclasses.replace(pf, path=Path(out_path))
 
 
+def restore_actor(run_dir: Path, network: Any, obs_size: int,
+                  log: Callable[[str], None] = print) -> tuple[int, dict]:
+    """``(step, {"ppo": {"params": {"actor": ...}}, "actor_norm": {"mean", "std"} (O,),
+    "iteration"})`` of the newest checkpoint of ``run_dir`` whose actor parameters are finite:
+    an orbax partial restore against ``network``'s shapes (``jax.eval_shape``), so nothing is
+    compiled and checkpoints with extra train-state fields still load.
+
+    Raises:
+      FileNotFoundError: no usable checkpoint.
+    """
+    import jax
+
+    from ghost_jax.runs import restore_newest_step
+
+    shapes = jax.eval_shape(network.init, jax.random.PRNGKey(0))
+    vec = jax.ShapeDtypeStruct((obs_size,), np.float32)
+    item = {"ppo": {"params": {"actor": shapes["actor"]}},
+            "actor_norm": {"mean": vec, "std": vec},
+            "iteration": jax.ShapeDtypeStruct((), np.int32)}
+    found = restore_newest_step(
+        Path(run_dir) / "checkpoints", item, partial=True, numpy=True, log=log,
+        valid=lambda t: all(np.all(np.isfinite(x)) for x in jax.tree.leaves(t["ppo"]["params"])))
+    if found is None:
+        raise FileNotFoundError(f"{run_dir}: no checkpoint to export")
+    return found
+
+
 def policy_file_from_run(run_dir: str | os.PathLike, log: Callable[[str], None] = print
                          ) -> PolicyFile:
     """The ``PolicyFile`` of the newest usable checkpoint of teacher run ``run_dir`` (not
@@ -320,12 +347,10 @@ def policy_file_from_run(run_dir: str | os.PathLike, log: Callable[[str], None] 
     partial restore against shapes from ``jax.eval_shape``), so nothing is compiled, no motion
     is loaded and checkpoints with extra or older train-state fields still export.
     """
-    import jax
 
     from ghost_jax.envs import observations as O
     from ghost_jax.nets.actor_critic import make_actor_critic
     from ghost_jax.robots import load_robot
-    from ghost_jax.runs import restore_newest_step
     from ghost_jax.teacher import loop
 
     run_dir = Path(run_dir)
@@ -338,17 +363,7 @@ def policy_file_from_run(run_dir: str | os.PathLike, log: Callable[[str], None] 
                                 spec.mj_model().nbody)
     network = make_actor_critic(cfg.teacher.network, actor_spec.size, critic_spec.size,
                                 spec.num_joints)
-    shapes = jax.eval_shape(network.init, jax.random.PRNGKey(0))
-    vec = jax.ShapeDtypeStruct((actor_spec.size,), np.float32)
-    item = {"ppo": {"params": {"actor": shapes["actor"]}},
-            "actor_norm": {"mean": vec, "std": vec},
-            "iteration": jax.ShapeDtypeStruct((), np.int32)}
-    found = restore_newest_step(
-        run_dir / "checkpoints", item, partial=True, numpy=True, log=log,
-        valid=lambda t: all(np.all(np.isfinite(x)) for x in jax.tree.leaves(t["ppo"]["params"])))
-    if found is None:
-        raise FileNotFoundError(f"{run_dir}: no checkpoint to export")
-    step, saved = found
+    step, saved = restore_actor(run_dir, network, actor_spec.size, log)
     norm = cfg.teacher.normalize_obs
     iteration = int(saved["iteration"])
     return build_policy_file(

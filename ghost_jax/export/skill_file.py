@@ -38,6 +38,7 @@ from ghost_jax.export.policy_file import (
     policy_fields,
     policy_file_contents,
     read_policy_npz,
+    restore_actor,
     write_policy_npz,
 )
 
@@ -301,10 +302,8 @@ def _skills_from_run(run_dir: Path) -> tuple[SkillFile, Any]:
 
 
 def _hlc_from_run(run_dir: Path) -> SkillFile:
-    import jax
 
     from ghost_jax.nets.actor_critic import make_actor_critic
-    from ghost_jax.runs import restore_newest_step
     from ghost_jax.skills.hlc import make_hlc_env
     from ghost_jax.skills.hlc_run import read_hlc_config
 
@@ -316,17 +315,7 @@ def _hlc_from_run(run_dir: Path) -> SkillFile:
     net = cfg.teacher.network
     network = make_actor_critic(net, dummy.actor_spec.size, dummy.critic_spec.size,
                                 sf.latent_size)
-    shapes = jax.eval_shape(network.init, jax.random.PRNGKey(0))
-    vec = jax.ShapeDtypeStruct((dummy.actor_spec.size,), np.float32)
-    item = {"ppo": {"params": {"actor": shapes["actor"]}},
-            "actor_norm": {"mean": vec, "std": vec},
-            "iteration": jax.ShapeDtypeStruct((), np.int32)}
-    found = restore_newest_step(
-        run_dir / "checkpoints", item, partial=True, numpy=True, log=print,
-        valid=lambda t: all(np.all(np.isfinite(x)) for x in jax.tree.leaves(t["ppo"]["params"])))
-    if found is None:
-        raise FileNotFoundError(f"{run_dir}: no checkpoint to export")
-    step, saved = found
+    step, saved = restore_actor(run_dir, network, dummy.actor_spec.size)
     norm = cfg.teacher.normalize_obs
     iteration = int(saved["iteration"])
     return with_hlc(sf, net, saved["ppo"]["params"], dummy.actor_spec, cfg.hlc,
