@@ -44,6 +44,21 @@ def sensed(data: mujoco.MjData) -> Sensed:
                     for f in dataclasses.fields(Sensed)))
 
 
+def control_period(model: mujoco.MjModel, data: mujoco.MjData, ctrl: np.ndarray,
+                   substeps: int, refresh_kinematics: bool) -> bool:
+    """Hold PD targets ``ctrl`` (J,) for ``substeps`` physics steps, as the env's step does
+    (kinematics refreshed after when ``refresh_kinematics``); True if the physics went NaN
+    (MuJoCo's bad-acceleration warning fired or the state is not finite)."""
+    data.ctrl[:] = ctrl
+    bad_before = data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number
+    for _ in range(substeps):
+        mujoco.mj_step(model, data)
+    if refresh_kinematics:
+        mujoco.mj_forward(model, data)
+    return (data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > bad_before
+            or not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))))
+
+
 @functools.cache
 def make_observer(robot: str, cfg, actor_spec):
     """Jitted ``(observe, initial_history, evaluate)`` for one env layout.

@@ -38,7 +38,13 @@ from ghost_jax.envs.physics import physics_ids, tracking_model
 from ghost_jax.envs.tracking import TERMINATION_METRICS
 from ghost_jax.eval.metrics import STEP_METRICS
 from ghost_jax.eval.mjx_eval import summarize_clips
-from ghost_jax.eval.mujoco_obs import Sensed, make_observer, reference_state, sensed
+from ghost_jax.eval.mujoco_obs import (
+    Sensed,
+    control_period,
+    make_observer,
+    reference_state,
+    sensed,
+)
 from ghost_jax.export.policy_file import PolicyFile, PolicyFileError
 from ghost_jax.export.student_file import StudentFile, library_latents, policy_kind, read_policy
 from ghost_jax.motion.clip import MotionClip
@@ -268,14 +274,8 @@ class MujocoRunner:
         if self.push_every is not None and self.steps > 0 and self.steps % self.push_every == 0:
             half = np.concatenate([self.perturb.push_lin_vel, self.perturb.push_ang_vel])
             d.qvel[:6] += half * self.rng.uniform(-1.0, 1.0, 6)
-        d.ctrl[:] = self.q0 + self.scale * applied
-        bad_before = d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number
-        for _ in range(self.pf.substeps):
-            mujoco.mj_step(m, d)
-        if self.cfg.refresh_kinematics:
-            mujoco.mj_forward(m, d)
-        is_nan = (d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > bad_before
-                  or not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))))
+        is_nan = control_period(m, d, self.q0 + self.scale * applied, self.pf.substeps,
+                                self.cfg.refresh_kinematics)
         self.steps += 1
         self.time = self.start_time + self.steps * self.pf.control_dt
         metrics, causes = self.errors()

@@ -26,7 +26,7 @@ from ghost_jax import math as gmath
 from ghost_jax.envs import observations as O
 from ghost_jax.envs.config import TaskParams
 from ghost_jax.envs.physics import contact_summary, physics_ids, robot_kinematics, tracking_model
-from ghost_jax.eval.mujoco_obs import sensed
+from ghost_jax.eval.mujoco_obs import control_period, sensed
 from ghost_jax.export.policy_file import PolicyFileError
 from ghost_jax.export.skill_file import SkillFile
 from ghost_jax.robots import load_robot
@@ -170,15 +170,9 @@ class SkillRunner:
         """One control period with ``action`` (J,), as ``SkillEnv.advance`` (no reset)."""
         c = self.sf.action_clip
         action = np.clip(np.asarray(action, np.float64), -c, c)
-        m, d = self.model, self.data
-        d.ctrl[:] = self.q0 + self.scale * action
-        bad_before = d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number
-        for _ in range(self.sf.substeps):
-            mujoco.mj_step(m, d)
-        if self.cfg.refresh_kinematics:
-            mujoco.mj_forward(m, d)
-        is_nan = (d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > bad_before
-                  or not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))))
+        d = self.data
+        is_nan = control_period(self.model, d, self.q0 + self.scale * action, self.sf.substeps,
+                                self.cfg.refresh_kinematics)
         self.steps += 1
         self.last_action = action
         force, height, up = (np.asarray(x) for x in self._status(

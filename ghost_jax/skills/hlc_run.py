@@ -16,10 +16,10 @@ from pathlib import Path
 from ghost_jax import settings
 from ghost_jax.nets.actor_critic import NetworkConfig
 from ghost_jax.rl.ppo_loss import PPOHyper
-from ghost_jax.runs import Log, check_positive, expect_kind
+from ghost_jax.runs import Log, expect_kind
 from ghost_jax.skills.env import SkillEnv
 from ghost_jax.skills.hlc import HlcConfig, HlcEnv, make_hlc_env
-from ghost_jax.skills.loop import Budget, LoopParts, config_from_dict, resumed_config, run_loop
+from ghost_jax.skills.loop import Budget, LoopParts, call_config, config_from_dict, run_loop
 from ghost_jax.skills.run import load_skills
 from ghost_jax.skills.train import SkillTrainer, SkillTrainState
 from ghost_jax.teacher.loop import checkpoint_tree
@@ -100,10 +100,7 @@ def train_hlc(cfg: HlcRunConfig, run_dir: Path, resume: bool = False, log: Log =
               env: HlcEnv | None = None) -> TrainState:
     """Train (or continue) a high-level controller into ``run_dir``."""
     run_dir = Path(run_dir)
-    cfg = resumed_config(run_dir, cfg, resume, KIND, run_config_to_dict, run_config_from_dict,
-                         {"total_steps": cfg.total_steps, "max_minutes": cfg.max_minutes}, log)
-    check_positive(steps=cfg.total_steps, checkpoint_every=cfg.checkpoint_every, keep=cfg.keep)
-    check_positive(allow_zero=True, minutes=cfg.max_minutes)
+    cfg = call_config(run_dir, cfg, resume, KIND, run_config_to_dict, run_config_from_dict, log)
     env = build_hlc_env(cfg) if env is None else env
     teacher = make_train(cfg.teacher, env)
     budget = Budget(cfg.total_steps, cfg.checkpoint_every, cfg.keep, cfg.max_minutes)

@@ -25,6 +25,7 @@ from ghost_jax.runs import (
     Log,
     NonFiniteParams,
     check_out_dir,
+    check_positive,
     compile_in_background,
     restore_newest,
     resume_config,
@@ -93,6 +94,18 @@ def resumed_config(run_dir: Path, cfg: Any, resume: bool, kind: str,
     if resume and path.exists():
         saved = dataclasses.replace(from_dict(json.loads(path.read_text())), **per_call)
         return resume_config(saved, cfg, to_dict, log)
+    return cfg
+
+
+def call_config(run_dir: Path, cfg: Any, resume: bool, kind: str,
+                to_dict: Callable[[Any], dict], from_dict: Callable[[dict], Any],
+                log: Log = print) -> Any:
+    """``resumed_config`` with this call's budget (``total_steps``, ``max_minutes``) applied,
+    the budget fields checked positive (minutes may be 0)."""
+    cfg = resumed_config(run_dir, cfg, resume, kind, to_dict, from_dict,
+                         {"total_steps": cfg.total_steps, "max_minutes": cfg.max_minutes}, log)
+    check_positive(steps=cfg.total_steps, checkpoint_every=cfg.checkpoint_every, keep=cfg.keep)
+    check_positive(allow_zero=True, minutes=cfg.max_minutes)
     return cfg
 
 

@@ -15,9 +15,9 @@ import jax
 
 from ghost_jax import settings
 from ghost_jax.envs.config import TrackingConfig
-from ghost_jax.runs import Log, check_positive, expect_kind
+from ghost_jax.runs import Log, expect_kind
 from ghost_jax.skills.env import SkillEnv, SkillEnvConfig, build_skill_env
-from ghost_jax.skills.loop import Budget, LoopParts, config_from_dict, restore, resumed_config
+from ghost_jax.skills.loop import Budget, LoopParts, call_config, config_from_dict, restore
 from ghost_jax.skills.loop import run_loop as _run_loop
 from ghost_jax.skills.train import (
     SkillHyper,
@@ -89,10 +89,7 @@ def train_skills(cfg: SkillRunConfig, run_dir: Path, resume: bool = False, log: 
                  env: SkillEnv | None = None) -> SkillTrainState:
     """Train (or continue) a skill policy into ``run_dir``; ``env``: a prebuilt env (tests)."""
     run_dir = Path(run_dir)
-    cfg = resumed_config(run_dir, cfg, resume, KIND, run_config_to_dict, run_config_from_dict,
-                         {"total_steps": cfg.total_steps, "max_minutes": cfg.max_minutes}, log)
-    check_positive(steps=cfg.total_steps, checkpoint_every=cfg.checkpoint_every, keep=cfg.keep)
-    check_positive(allow_zero=True, minutes=cfg.max_minutes)
+    cfg = call_config(run_dir, cfg, resume, KIND, run_config_to_dict, run_config_from_dict, log)
     env = build_env(cfg) if env is None else env
     trainer = make_train(cfg.train, env)
     return _run_loop(run_dir, KIND, run_config_to_dict(cfg), loop_parts(trainer), env,
